@@ -1,0 +1,1 @@
+"""One module per ``riskplan`` subcommand; each exposes ``add_parser(subparsers)``."""

@@ -1,0 +1,120 @@
+"""Kinematic single-track model (paper eq. veh_mod): numpy (any batch) and a casadi twin.
+
+State ``x = [x, y, v, delta, theta]`` (position of the rear axle [m], velocity [m/s], steering
+angle [rad], heading [rad]); control ``u = [a, v_delta]`` ([m/s^2], [rad/s]). This is the state
+layout of the MP-RBFN output and of every trajectory in the package.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from riskplan.vehicle.params import BMW_320I, VehicleParams
+
+STATE_NAMES = ("x", "y", "v", "delta", "theta")
+CONTROL_NAMES = ("a", "v_delta")
+IX, IY, IV, IDELTA, ITHETA = range(5)
+
+
+def dynamics(state: np.ndarray, control: np.ndarray, params: VehicleParams = BMW_320I) -> np.ndarray:
+    """Time derivative of the state.
+
+    Parameters
+    ----------
+    state : (..., 5) [x, y, v, delta, theta]
+    control : (..., 2) [a, v_delta]; broadcasts against ``state``'s batch shape
+
+    Returns
+    -------
+    (..., 5) state derivative
+    """
+    state = np.asarray(state, dtype=float)
+    control = np.asarray(control, dtype=float)
+    v, delta, theta = state[..., IV], state[..., IDELTA], state[..., ITHETA]
+    a, v_delta = np.broadcast_arrays(control[..., 0], control[..., 1])
+    return np.stack(
+        np.broadcast_arrays(
+            v * np.cos(theta),
+            v * np.sin(theta),
+            a,
+            v_delta,
+            v / params.wheelbase * np.tan(delta),
+        ),
+        -1,
+    )
+
+
+def rk4_step(state: np.ndarray, control: np.ndarray, dt: float,
+             params: VehicleParams = BMW_320I) -> np.ndarray:
+    """One classical Runge-Kutta step with the control held constant over ``dt`` [s].
+
+    Parameters
+    ----------
+    state : (..., 5); control : (..., 2)
+
+    Returns
+    -------
+    (..., 5) state after ``dt``
+    """
+    k1 = dynamics(state, control, params)
+    k2 = dynamics(state + 0.5 * dt * k1, control, params)
+    k3 = dynamics(state + 0.5 * dt * k2, control, params)
+    k4 = dynamics(state + dt * k3, control, params)
+    return state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def rollout(state0: np.ndarray, controls: np.ndarray, dt: float,
+            params: VehicleParams = BMW_320I, substeps: int = 1) -> np.ndarray:
+    """Forward-simulate piecewise-constant controls with RK4.
+
+    Parameters
+    ----------
+    state0 : (..., 5) initial state
+    controls : (..., N, 2) controls, held over each step of ``dt`` [s]
+    substeps : RK4 steps per interval
+
+    Returns
+    -------
+    (..., N + 1, 5) states, the first one ``state0``
+    """
+    state = np.asarray(state0, dtype=float)
+    controls = np.asarray(controls, dtype=float)
+    out = [state]
+    h = dt / substeps
+    for k in range(controls.shape[-2]):
+        for _ in range(substeps):
+            state = rk4_step(state, controls[..., k, :], h, params)
+        out.append(state)
+    return np.stack(np.broadcast_arrays(*out), -2)
+
+
+def casadi_dynamics(state, control, params: VehicleParams = BMW_320I):
+    """The same equations as :func:`dynamics` for casadi symbols (SX or MX column vectors).
+
+    Parameters
+    ----------
+    state : casadi (5, 1); control : casadi (2, 1)
+
+    Returns
+    -------
+    casadi (5, 1) state derivative
+    """
+    import casadi as ca
+
+    v, delta, theta = state[IV], state[IDELTA], state[ITHETA]
+    return ca.vertcat(
+        v * ca.cos(theta),
+        v * ca.sin(theta),
+        control[0],
+        control[1],
+        v / params.wheelbase * ca.tan(delta),
+    )
+
+
+def casadi_rk4_step(state, control, dt: float, params: VehicleParams = BMW_320I):
+    """RK4 step of :func:`casadi_dynamics` (casadi expression, same scheme as :func:`rk4_step`)."""
+    k1 = casadi_dynamics(state, control, params)
+    k2 = casadi_dynamics(state + 0.5 * dt * k1, control, params)
+    k3 = casadi_dynamics(state + 0.5 * dt * k2, control, params)
+    k4 = casadi_dynamics(state + dt * k3, control, params)
+    return state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
