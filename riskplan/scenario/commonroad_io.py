@@ -1,0 +1,338 @@
+"""CommonRoad adapter: the only module that imports commonroad (io, drivability checker, route
+planner, clcs). It turns a CommonRoad XML file into the project's own :class:`Scenario`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import numpy as np
+
+from riskplan.scenario.model import Goal, ObstacleSet, Scenario, ScenarioError
+from riskplan.scenario.road import RoadModel, lateral_clearance, resample_polyline
+from riskplan.vehicle.params import BMW_320I, VehicleParams
+
+SUPPORTED_FORMATS = ("2018a", "2018b", "2020a")
+
+
+@dataclass(frozen=True)
+class RoadConfig:
+    """How the road model is built.
+
+    Attributes
+    ----------
+    spacing : resampling step of the reference path [m]
+    extend_back, extend_front : straight extensions of the path before its start / after its end [m]
+        so that projections near the ends stay well defined
+    a_lat_ref : lateral acceleration used to slow the reference velocity in curves [m/s^2]
+    v_default : reference velocity when neither a speed limit, a goal velocity nor a goal
+        position with a time interval defines one [m/s]
+    time_limit_factor : a run ends with ``time_limit`` after this factor x the goal's latest step
+        (paper Fig. "Aggregated success rate"; Frenetix's handler uses 1.7)
+    """
+
+    spacing: float = 0.5
+    extend_back: float = 20.0
+    extend_front: float = 100.0
+    a_lat_ref: float = 2.0
+    v_default: float = 10.0
+    time_limit_factor: float = 1.7
+
+
+def _check_file(path: str) -> None:
+    if not os.path.exists(path):
+        raise ScenarioError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise ScenarioError(f"{path}: is a directory, expected a CommonRoad XML file")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise ScenarioError(f"{path}: not a valid XML file ({exc})") from None
+    if root.tag != "commonRoad":
+        raise ScenarioError(f"{path}: not a CommonRoad file (root element <{root.tag}>)")
+    version = root.attrib.get("commonRoadVersion")
+    if version not in SUPPORTED_FORMATS:
+        raise ScenarioError(f"{path}: unsupported CommonRoad format version {version!r} "
+                            f"(supported: {', '.join(SUPPORTED_FORMATS)})")
+
+
+def _shape_size(shape) -> tuple[float, float]:
+    from commonroad.geometry.shape import Circle, Rectangle
+
+    if isinstance(shape, Rectangle):
+        return float(shape.length), float(shape.width)
+    if isinstance(shape, Circle):
+        return 2.0 * float(shape.radius), 2.0 * float(shape.radius)
+    poly = shape.shapely_object.minimum_rotated_rectangle
+    xy = np.asarray(poly.exterior.coords)[:4]
+    e = np.linalg.norm(np.diff(np.vstack([xy, xy[:1]]), axis=0), axis=1)
+    return float(max(e[0], e[1])), float(min(e[0], e[1]))
+
+
+def _obstacles(cr_scenario, n_steps: int) -> ObstacleSet:
+    obstacles = list(cr_scenario.dynamic_obstacles) + list(cr_scenario.static_obstacles)
+    m = len(obstacles)
+    ids = np.zeros(m, int)
+    size = np.zeros((m, 2))
+    xy = np.zeros((m, n_steps, 2))
+    heading = np.zeros((m, n_steps))
+    velocity = np.zeros((m, n_steps))
+    valid = np.zeros((m, n_steps), bool)
+    static = np.zeros(m, bool)
+    for i, obs in enumerate(obstacles):
+        ids[i] = obs.obstacle_id
+        size[i] = _shape_size(obs.obstacle_shape)
+        init = obs.initial_state
+        states = [init]
+        traj = getattr(getattr(obs, "prediction", None), "trajectory", None)
+        if traj is not None:
+            states += list(traj.state_list)
+        static[i] = traj is None
+        for st in states:
+            k = int(st.time_step)
+            if 0 <= k < n_steps:
+                xy[i, k] = st.position
+                heading[i, k] = getattr(st, "orientation", 0.0)
+                velocity[i, k] = getattr(st, "velocity", 0.0) or 0.0
+                valid[i, k] = True
+        if static[i]:
+            xy[i] = init.position
+            heading[i] = getattr(init, "orientation", 0.0)
+            valid[i] = True
+    return ObstacleSet(ids, size, xy, heading, velocity, valid, static)
+
+
+def _goal(planning_problem) -> Goal:
+    states = planning_problem.goal.state_list
+    t_min = min(int(s.time_step.start) for s in states)
+    t_max = max(int(s.time_step.end) for s in states)
+    centers = []
+    for s in states:
+        pos = getattr(s, "position", None)
+        if pos is not None:
+            shapes = getattr(pos, "shapes", [pos])
+            centers += [np.asarray(sh.shapely_object.centroid.coords[0]) for sh in shapes]
+    center = np.mean(centers, axis=0) if centers else None
+    vel = [(float(s.velocity.start), float(s.velocity.end)) for s in states if hasattr(s, "velocity")]
+    ori = [(float(s.orientation.start), float(s.orientation.end)) for s in states
+           if hasattr(s, "orientation")]
+    return Goal(t_min, t_max, center, vel[0] if vel else None, ori[0] if ori else None)
+
+
+class CommonRoadJudge:
+    """Judge hooks backed by the drivability checker and the planning problem's goal."""
+
+    def __init__(self, cr_scenario, planning_problem, params: VehicleParams = BMW_320I) -> None:
+        from commonroad_dc.boundary.boundary import create_road_boundary_obstacle
+        from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import (
+            create_collision_checker,
+        )
+
+        self._cc = create_collision_checker(cr_scenario)
+        _, self._boundary = create_road_boundary_obstacle(cr_scenario, method="obb_rectangles")
+        self._goal = planning_problem.goal
+        self._params = params
+        self._slices: dict[int, object] = {}
+
+    def _rect(self, center_xy, heading):
+        import commonroad_dc.pycrcc as pycrcc
+
+        p = self._params
+        return pycrcc.RectOBB(p.length / 2, p.width / 2, float(heading), float(center_xy[0]),
+                              float(center_xy[1]))
+
+    def collision(self, center_xy: np.ndarray, heading: float, time_step: int) -> str | None:
+        rect = self._rect(center_xy, heading)
+        if self._boundary.collide(rect):
+            return "road boundary"
+        if time_step not in self._slices:
+            self._slices[time_step] = self._cc.time_slice(int(time_step))
+        if self._slices[time_step].collide(rect):
+            return "obstacle"
+        return None
+
+    def goal_reached(self, center_xy: np.ndarray, velocity: float, heading: float, time_step: int,
+                     ignore_time: bool = False) -> bool:
+        from commonroad.scenario.state import CustomState
+
+        if ignore_time:
+            time_step = int(self._goal.state_list[0].time_step.start)
+        state = CustomState(position=np.asarray(center_xy, float), velocity=float(velocity),
+                            orientation=float(heading), time_step=int(time_step))
+        return bool(self._goal.is_reached(state))
+
+    def feasible(self, states: np.ndarray, dt: float) -> tuple[bool, str]:
+        from commonroad.scenario.state import KSState
+        from commonroad.scenario.trajectory import Trajectory
+        from commonroad_dc.feasibility.feasibility_checker import trajectory_feasibility
+        from commonroad_dc.feasibility.vehicle_dynamics import VehicleDynamics
+        from commonroad.common.solution import VehicleType as CRVehicleType
+
+        if len(states) < 2:
+            return True, "fewer than two states"
+        b = self._params.rear_axle_to_center
+        ks = [KSState(position=np.array([s[0] + b * math.cos(s[4]), s[1] + b * math.sin(s[4])]),
+                      steering_angle=float(s[3]), velocity=float(s[2]), orientation=float(s[4]),
+                      time_step=k) for k, s in enumerate(states)]
+        dyn = VehicleDynamics.KS(CRVehicleType.BMW_320i)
+        try:
+            ok, inputs = trajectory_feasibility(Trajectory(0, ks), dyn, dt)
+        except Exception as exc:  # the checker raises on states it cannot reconstruct
+            return False, f"checker error: {type(exc).__name__}"
+        if ok:
+            return True, "feasible"
+        return False, f"infeasible transition at step {len(inputs.state_list) - 1}"
+
+
+def load_scenario(path: str, params: VehicleParams = BMW_320I, config: RoadConfig = RoadConfig()) -> Scenario:
+    """Load a CommonRoad XML file into a :class:`Scenario`.
+
+    Raises
+    ------
+    ScenarioError with one clear line for a missing file, a file that is not XML or not
+    CommonRoad, an unsupported format version, no planning problem, no route to the goal or a
+    non-finite initial state.
+    """
+    path = str(path)
+    _check_file(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from commonroad.common.file_reader import CommonRoadFileReader
+
+        try:
+            cr_scenario, problems = CommonRoadFileReader(path).open()
+        except Exception as exc:
+            raise ScenarioError(f"{path}: cannot read the CommonRoad scenario ({type(exc).__name__}: {exc})"
+                                ) from None
+    pps = list(problems.planning_problem_dict.values())
+    if not pps:
+        raise ScenarioError(f"{path}: the file has no planning problem")
+    pp = pps[0]
+    init = pp.initial_state
+    try:
+        init_vals = [float(init.position[0]), float(init.position[1]), float(init.velocity),
+                     float(getattr(init, "steering_angle", 0.0) or 0.0), float(init.orientation)]
+    except (AttributeError, TypeError) as exc:
+        raise ScenarioError(f"{path}: incomplete initial state ({exc})") from None
+    if not np.all(np.isfinite(init_vals)):
+        raise ScenarioError(f"{path}: the initial state contains NaN or inf: {init_vals}")
+    dt = float(cr_scenario.dt)
+    notes = _drop_ego_copies(cr_scenario, init, params)
+    goal = _goal(pp)
+    max_steps = int(math.ceil(config.time_limit_factor * max(goal.time_max, 1)))
+    road = _road(cr_scenario, pp, goal, params, config, path)
+    obstacles = _obstacles(cr_scenario, max_steps + 64)
+    b = params.rear_axle_to_center
+    th = init_vals[4]
+    ego = np.array([init_vals[0] - b * math.cos(th), init_vals[1] - b * math.sin(th),
+                    init_vals[2], init_vals[3], th])
+    judge = CommonRoadJudge(cr_scenario, pp, params)
+    return Scenario(str(cr_scenario.scenario_id), path, dt, ego, goal, road, obstacles, judge, max_steps,
+                    tuple(notes))
+
+
+def _drop_ego_copies(cr_scenario, init, params: VehicleParams) -> list[str]:
+    """Remove obstacles that are a recorded copy of the ego (same pose at the initial step).
+
+    Some scenarios (e.g. ZAM_Augmentation-1_1_T-1) contain the ego vehicle itself as an obstacle;
+    left in, every run would collide at step 0.
+    """
+    notes = []
+    for obs in list(cr_scenario.dynamic_obstacles):
+        st = obs.initial_state
+        if int(st.time_step) != int(init.time_step):
+            continue
+        dist = float(np.linalg.norm(np.asarray(st.position) - np.asarray(init.position)))
+        dth = abs((float(getattr(st, "orientation", 0.0)) - float(init.orientation) + math.pi)
+                  % (2 * math.pi) - math.pi)
+        if dist < 0.5 * params.width and dth < 0.2:
+            cr_scenario.remove_obstacle(obs)
+            notes.append(f"obstacle {obs.obstacle_id} removed: a copy of the ego at its initial pose")
+    return notes
+
+
+def _road(cr_scenario, pp, goal: Goal, params: VehicleParams, cfg: RoadConfig, path: str) -> RoadModel:
+    import shapely
+    from shapely.ops import unary_union
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from commonroad_route_planner.fast_api.fast_api import (
+            generate_reference_path_from_lanelet_network_and_planning_problem,
+        )
+
+        try:
+            ref = generate_reference_path_from_lanelet_network_and_planning_problem(
+                cr_scenario.lanelet_network, pp)
+            raw = np.asarray(ref.reference_path, dtype=float)
+        except Exception as exc:
+            raise ScenarioError(f"{path}: no route to the goal ({type(exc).__name__}: {exc})") from None
+    if raw.ndim != 2 or len(raw) < 2:
+        raise ScenarioError(f"{path}: no route to the goal (empty reference path)")
+    try:
+        from commonroad_clcs.clcs import CurvilinearCoordinateSystem
+        from commonroad_clcs.config import CLCSParams
+
+        smooth = np.asarray(CurvilinearCoordinateSystem(raw, CLCSParams()).ref_path, dtype=float)
+    except Exception:  # very short or degenerate paths: keep the route planner's polyline
+        smooth = raw
+    xy = resample_polyline(smooth, cfg.spacing)
+    t0 = xy[1] - xy[0]
+    t1 = xy[-1] - xy[-2]
+    t0 /= np.linalg.norm(t0)
+    t1 /= np.linalg.norm(t1)
+    back = xy[0] - t0 * np.arange(cfg.extend_back, 0, -cfg.spacing)[:, None]
+    front = xy[-1] + t1 * np.arange(cfg.spacing, cfg.extend_front + cfg.spacing, cfg.spacing)[:, None]
+    xy = np.vstack([back, xy, front])
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    s = np.linspace(0.0, s[-1], len(s))  # uniform by construction up to round-off
+    theta = np.unwrap(np.arctan2(np.gradient(xy[:, 1]), np.gradient(xy[:, 0])))
+    kappa = np.gradient(theta, s)
+    kernel = np.ones(9) / 9.0
+    kappa = np.convolve(np.pad(kappa, 4, mode="edge"), kernel, mode="valid")
+
+    polys = [ll.polygon.shapely_object for ll in cr_scenario.lanelet_network.lanelets]
+    drivable = unary_union([shapely.make_valid(p).buffer(0.01) for p in polys] or [shapely.Point(0, 0).buffer(0)])
+    d_left, d_right = lateral_clearance(xy, theta, drivable)
+
+    # Reference velocity: speed limits of the lanelets where the map has them, else the goal's
+    # velocity interval, else the average speed that reaches the goal in the middle of its time
+    # interval; slowed in curves to a_lat_ref. (The paper uses commonroad-global-planner.)
+    from commonroad.scenario.traffic_sign_interpreter import TrafficSignInterpreter
+
+    limit = np.full(len(s), np.inf)
+    try:
+        interp = TrafficSignInterpreter(cr_scenario.scenario_id.country_id, cr_scenario.lanelet_network)
+        coarse = np.arange(0, len(s), 4)
+        hits = cr_scenario.lanelet_network.find_lanelet_by_position(list(xy[coarse]))
+        lim_c = np.full(len(coarse), np.inf)
+        for j, ids in enumerate(hits):
+            vals = [interp.speed_limit(frozenset([i])) for i in ids]
+            vals = [v for v in vals if v is not None]
+            if vals:
+                lim_c[j] = min(vals)
+        limit = np.interp(s, s[coarse], np.where(np.isfinite(lim_c), lim_c, 1e3))
+        limit[limit >= 1e3 - 1e-6] = np.inf
+    except Exception:
+        pass
+    road0 = RoadModel(s, xy, theta, kappa, d_left, d_right, np.zeros_like(s), s[-1])
+    s_start = float(road0.project(np.array([pp.initial_state.position]))[0][0])
+    if goal.center is not None:
+        s_goal = float(road0.project(goal.center[None])[0][0])
+    else:
+        s_goal = float(s[-1] - cfg.extend_front)
+    t_mid = max(0.5 * (goal.time_min + goal.time_max) * float(cr_scenario.dt), 1.0)
+    if goal.center is not None and s_goal > s_start:
+        v_base = (s_goal - s_start) / t_mid
+    else:
+        v_base = float(pp.initial_state.velocity) if pp.initial_state.velocity > 1.0 else cfg.v_default
+    if goal.velocity is not None:
+        v_base = float(np.clip(v_base, goal.velocity[0], goal.velocity[1]))
+    v_ref = np.minimum(v_base, limit)
+    v_ref = np.minimum(v_ref, np.sqrt(cfg.a_lat_ref / np.maximum(np.abs(kappa), 1e-6)))
+    v_ref = np.clip(v_ref, 0.0, params.v_max)
+    return RoadModel(s, xy, theta, kappa, d_left, d_right, v_ref, s_goal)
