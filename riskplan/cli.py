@@ -48,5 +48,22 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def entry() -> None:
+    """Console entry point: run :func:`main`, flush, and exit without interpreter teardown.
+
+    The drivability checker's nanobind extension reports its still-referenced collision objects
+    as "leaked" during interpreter shutdown (hundreds of stderr lines, harmless); ``os._exit``
+    after flushing skips that teardown. In-process callers (tests) use :func:`main`.
+    """
+    import os
+
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    from riskplan.cli import entry as _entry  # the package's classes, not __main__'s copies
+
+    _entry()

@@ -31,6 +31,8 @@ class RoadConfig:
     a_lat_ref : lateral acceleration used to slow the reference velocity in curves [m/s^2]
     v_default : reference velocity when neither a speed limit, a goal velocity nor a goal
         position with a time interval defines one [m/s]
+    goal_route_tolerance : a route that passes farther than this from the goal region counts as
+        no route [m]
     time_limit_factor : a run ends with ``time_limit`` after this factor x the goal's latest step
         (paper Fig. "Aggregated success rate"; Frenetix's handler uses 1.7)
     """
@@ -41,6 +43,7 @@ class RoadConfig:
     a_lat_ref: float = 2.0
     v_default: float = 10.0
     time_limit_factor: float = 1.7
+    goal_route_tolerance: float = 5.0
 
 
 def _check_file(path: str) -> None:
@@ -132,6 +135,7 @@ class CommonRoadJudge:
             create_collision_checker,
         )
 
+        self.cr_scenario = cr_scenario  # kept for drawing (draw_map)
         self._cc = create_collision_checker(cr_scenario)
         _, self._boundary = create_road_boundary_obstacle(cr_scenario, method="obb_rectangles")
         self._goal = planning_problem.goal
@@ -166,11 +170,11 @@ class CommonRoadJudge:
         return bool(self._goal.is_reached(state))
 
     def feasible(self, states: np.ndarray, dt: float) -> tuple[bool, str]:
+        from commonroad.common.solution import VehicleType as CRVehicleType
         from commonroad.scenario.state import KSState
         from commonroad.scenario.trajectory import Trajectory
         from commonroad_dc.feasibility.feasibility_checker import trajectory_feasibility
         from commonroad_dc.feasibility.vehicle_dynamics import VehicleDynamics
-        from commonroad.common.solution import VehicleType as CRVehicleType
 
         if len(states) < 2:
             return True, "fewer than two states"
@@ -255,6 +259,18 @@ def _drop_ego_copies(cr_scenario, init, params: VehicleParams) -> list[str]:
     return notes
 
 
+def _goal_shapes(planning_problem):
+    """Union of the goal position shapes (shapely), or None when the goal has no position."""
+    from shapely.ops import unary_union
+
+    shapes = []
+    for st in planning_problem.goal.state_list:
+        pos = getattr(st, "position", None)
+        if pos is not None:
+            shapes += [sh.shapely_object for sh in getattr(pos, "shapes", [pos])]
+    return unary_union(shapes) if shapes else None
+
+
 def _road(cr_scenario, pp, goal: Goal, params: VehicleParams, cfg: RoadConfig, path: str) -> RoadModel:
     import shapely
     from shapely.ops import unary_union
@@ -273,6 +289,12 @@ def _road(cr_scenario, pp, goal: Goal, params: VehicleParams, cfg: RoadConfig, p
             raise ScenarioError(f"{path}: no route to the goal ({type(exc).__name__}: {exc})") from None
     if raw.ndim != 2 or len(raw) < 2:
         raise ScenarioError(f"{path}: no route to the goal (empty reference path)")
+    goal_shapes = _goal_shapes(pp)
+    if goal_shapes is not None:
+        gap = float(shapely.LineString(raw).distance(goal_shapes))
+        if gap > cfg.goal_route_tolerance:
+            raise ScenarioError(f"{path}: no route to the goal (the best route passes {gap:.0f} m from the "
+                                "goal region)")
     try:
         from commonroad_clcs.clcs import CurvilinearCoordinateSystem
         from commonroad_clcs.config import CLCSParams
@@ -336,3 +358,21 @@ def _road(cr_scenario, pp, goal: Goal, params: VehicleParams, cfg: RoadConfig, p
     v_ref = np.minimum(v_ref, np.sqrt(cfg.a_lat_ref / np.maximum(np.abs(kappa), 1e-6)))
     v_ref = np.clip(v_ref, 0.0, params.v_max)
     return RoadModel(s, xy, theta, kappa, d_left, d_right, v_ref, s_goal)
+
+
+def draw_map(ax, scenario: Scenario, time_step: int) -> None:
+    """Draw the lanelet network and the obstacles at ``time_step`` with commonroad's MPRenderer."""
+    from commonroad.visualization.draw_params import MPDrawParams
+    from commonroad.visualization.mp_renderer import MPRenderer
+
+    cr = getattr(scenario.judge, "cr_scenario", None)
+    if cr is None:
+        return
+    rnd = MPRenderer(ax=ax)
+    params = MPDrawParams()
+    params.time_begin = int(time_step)
+    params.dynamic_obstacle.draw_icon = False
+    params.dynamic_obstacle.show_label = False
+    params.lanelet_network.lanelet.show_label = False
+    cr.draw(rnd, draw_params=params)
+    rnd.render()

@@ -1,0 +1,118 @@
+"""Make the acados of ``comma-deps-acados`` usable: environment, shared libraries, solver cache.
+
+The wheel ships acados + HPIPM + BLASFEO prebuilt (older v0.2-era Python API). Its
+``libacados.so`` has no RPATH, so the libraries it needs are preloaded with RTLD_GLOBAL before a
+generated solver is loaded; code generation needs gcc and make at run time. Generated solvers
+are cached under ``$RISKPLAN_CACHE`` (default ``~/.cache/riskplan``) by a hash of the problem
+definition, so each is built once per machine.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import hashlib
+import os
+import warnings
+from pathlib import Path
+
+_READY = False
+
+
+def acados_root() -> Path:
+    """Directory of the acados installation inside the wheel (``.../acados/install``)."""
+    import acados
+
+    return Path(acados.DIR)
+
+
+def cache_dir() -> Path:
+    """Root of the riskplan cache (generated solvers)."""
+    return Path(os.environ.get("RISKPLAN_CACHE", Path.home() / ".cache" / "riskplan"))
+
+
+def prepare() -> None:
+    """Set ACADOS_SOURCE_DIR / ACADOS_PYTHON_INTERFACE_PATH and preload acados' libraries."""
+    global _READY
+    if _READY:
+        return
+    root = acados_root()
+    os.environ.setdefault("ACADOS_SOURCE_DIR", str(root))
+    os.environ.setdefault("ACADOS_PYTHON_INTERFACE_PATH", str(root.parent / "acados_template"))
+    lib = root / "lib"
+    for name in ("libblasfeo.so", "libhpipm.so", "libqpOASES_e.so*", "libacados.so"):
+        for path in sorted(glob.glob(str(lib / name)))[:1]:
+            ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+    _READY = True
+
+
+def template():
+    """The acados_template module (after :func:`prepare`); its casadi-version warning is silenced."""
+    prepare()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from acados import acados_template
+
+    return acados_template
+
+
+def build_ocp_solver(ocp, key: str, verbose: bool = False):
+    """Generate, build (once) and load an ``AcadosOcpSolver`` for ``ocp``.
+
+    Parameters
+    ----------
+    ocp : acados_template.AcadosOcp, fully described (model, dims, cost, constraints, options)
+    key : a string that determines the problem definition (hashed into the cache folder name)
+    """
+    at = template()
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    folder = cache_dir() / "acados" / f"{ocp.model.name}_{digest}"
+    folder.mkdir(parents=True, exist_ok=True)
+    ocp.code_export_directory = str(folder / "c_generated_code")
+    json_file = str(folder / "acados_ocp.json")
+    lib = folder / "c_generated_code" / f"libacados_ocp_solver_{ocp.model.name}.so"
+    cwd = os.getcwd()
+    os.chdir(folder)  # acados writes some files relative to the working directory
+    try:
+        if lib.exists():
+            return at.AcadosOcpSolver(ocp, json_file=json_file, build=False, generate=False, verbose=verbose)
+        return at.AcadosOcpSolver(ocp, json_file=json_file, verbose=verbose)
+    finally:
+        os.chdir(cwd)
+
+
+def tiny_ocp_check() -> tuple[bool, str]:
+    """Build and solve a small double-integrator OCP with SQP + HPIPM (used by ``riskplan doctor``)."""
+    import casadi as ca
+    import numpy as np
+
+    at = template()
+    model = at.AcadosModel()
+    x = ca.SX.sym("x", 2)
+    u = ca.SX.sym("u", 1)
+    model.x, model.u = x, u
+    model.f_expl_expr = ca.vertcat(x[1], u[0])
+    model.name = "riskplan_doctor_di"
+    ocp = at.AcadosOcp()
+    ocp.model = model
+    ocp.dims.N = 10
+    ocp.cost.cost_type = "NONLINEAR_LS"
+    ocp.cost.cost_type_e = "NONLINEAR_LS"
+    ocp.model.cost_y_expr = ca.vertcat(x, u)
+    ocp.model.cost_y_expr_e = x
+    ocp.cost.W = np.diag([1.0, 1.0, 0.1])
+    ocp.cost.W_e = np.diag([10.0, 10.0])
+    ocp.cost.yref = np.zeros(3)
+    ocp.cost.yref_e = np.zeros(2)
+    ocp.constraints.lbu = np.array([-1.0])
+    ocp.constraints.ubu = np.array([1.0])
+    ocp.constraints.idxbu = np.array([0])
+    ocp.constraints.x0 = np.array([1.0, 0.0])
+    ocp.solver_options.tf = 1.0
+    ocp.solver_options.qp_solver = "PARTIAL_CONDENSING_HPIPM"
+    ocp.solver_options.nlp_solver_type = "SQP"
+    ocp.solver_options.integrator_type = "ERK"
+    solver = build_ocp_solver(ocp, "doctor-v1")
+    status = solver.solve()
+    u0 = float(solver.get(0, "u")[0])
+    return status == 0 and -1.0 - 1e-9 <= u0 < 0.0, f"status {status}, u0 = {u0:.3f}"

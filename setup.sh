@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Create .venv/ and install riskplan (editable) with every dependency from requirements.txt.
+set -euo pipefail
+cd "$(dirname "$0")"
+PY=${PYTHON:-python3}
+if ! "$PY" -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else 1)'; then
+  echo "setup.sh: error: Python 3.11 is required (the CommonRoad route/velocity planners need < 3.12); got $("$PY" --version 2>&1)" >&2
+  exit 2
+fi
+for tool in gcc make; do
+  command -v "$tool" >/dev/null || { echo "setup.sh: error: $tool is needed (acados builds its solvers at run time)" >&2; exit 2; }
+done
+[ -x .venv/bin/python ] || "$PY" -m venv .venv
+PIP=(.venv/bin/python -m pip --disable-pip-version-check)
+echo "== installing the pinned dependency set (requirements.txt)"
+"${PIP[@]}" install -q -r requirements.txt
+# comma-deps-acados ships a slim casadi without IPOPT/fatrop that can overwrite pip's casadi
+echo "== restoring the full casadi 3.8.2 (IPOPT, fatrop)"
+"${PIP[@]}" install -q --force-reinstall --no-deps casadi==3.8.2
+.venv/bin/python -c "import casadi as ca, sys; sys.exit(0 if ca.has_nlpsol('ipopt') and ca.has_nlpsol('fatrop') else 1)" \
+  || { echo "setup.sh: error: casadi lacks IPOPT or fatrop after install" >&2; exit 1; }
+echo "== installing riskplan (editable)"
+"${PIP[@]}" install -q --no-deps --no-build-isolation -e .
+"${PIP[@]}" check
+echo "== riskplan doctor"
+.venv/bin/riskplan doctor
