@@ -9,6 +9,7 @@ definition, so each is built once per machine.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import glob
 import hashlib
@@ -116,3 +117,20 @@ def tiny_ocp_check() -> tuple[bool, str]:
     status = solver.solve()
     u0 = float(solver.get(0, "u")[0])
     return status == 0 and -1.0 - 1e-9 <= u0 < 0.0, f"status {status}, u0 = {u0:.3f}"
+
+
+@contextlib.contextmanager
+def quiet_c_stdout():
+    """Silence what acados' C code prints to file descriptor 1 (e.g. "maximum iterations reached")."""
+    import sys
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)

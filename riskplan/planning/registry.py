@@ -28,7 +28,7 @@ def _load_optional() -> None:
     """Register the planners that live in optional modules, when those modules exist."""
     import importlib
 
-    for module in ("riskplan.planning.hybrid", "riskplan.planning.frenetix_planner"):
+    for module in ("riskplan.planning.hybrid", "riskplan.planning.mpc_only", "riskplan.planning.frenetix_planner"):
         try:
             importlib.import_module(module)
         except ModuleNotFoundError as exc:

@@ -99,3 +99,19 @@ def check_limits(states: np.ndarray, controls: np.ndarray, params: VehicleParams
     comb_values = combined_acceleration(v_k, delta[..., :-1], a, params)
     comb_max = comb_values.max(-1)
     return LimitReport(vel, steer, rate, acc, comb_max > tol, comb_max)
+
+
+def casadi_combined_acceleration_smooth(v, delta, a, params: VehicleParams = BMW_320I, width: float = 0.5):
+    """:func:`casadi_combined_acceleration` with max(v, v_s) replaced by a softplus upper bound.
+
+    ``v_s + width log(1 + exp((v - v_s) / width)) >= max(v, v_s)``, so the available acceleration
+    is never overestimated (the constraint is at most slightly tighter near v_s), and the function
+    is twice differentiable in v; SQP solvers converge where the kink made them cycle.
+    """
+    import casadi as ca
+
+    v_eff = params.v_switch + width * ca.log(1 + ca.exp((v - params.v_switch) / width))
+    a_acc = params.a_max * params.v_switch / v_eff
+    lon = ca.fmax(a, 0) ** 2 / a_acc**2 + ca.fmin(a, 0) ** 2 / params.a_max**2
+    lat = (v * v * ca.tan(delta) / params.wheelbase / params.a_lat_max) ** 2
+    return lon + lat - 1.0

@@ -30,18 +30,14 @@ def dynamics(state: np.ndarray, control: np.ndarray, params: VehicleParams = BMW
     """
     state = np.asarray(state, dtype=float)
     control = np.asarray(control, dtype=float)
+    out = np.empty(np.broadcast_shapes(state.shape[:-1], control.shape[:-1]) + (5,))
     v, delta, theta = state[..., IV], state[..., IDELTA], state[..., ITHETA]
-    a, v_delta = np.broadcast_arrays(control[..., 0], control[..., 1])
-    return np.stack(
-        np.broadcast_arrays(
-            v * np.cos(theta),
-            v * np.sin(theta),
-            a,
-            v_delta,
-            v / params.wheelbase * np.tan(delta),
-        ),
-        -1,
-    )
+    out[..., 0] = v * np.cos(theta)
+    out[..., 1] = v * np.sin(theta)
+    out[..., 2] = control[..., 0]
+    out[..., 3] = control[..., 1]
+    out[..., 4] = v / params.wheelbase * np.tan(delta)
+    return out
 
 
 def rk4_step(state: np.ndarray, control: np.ndarray, dt: float,

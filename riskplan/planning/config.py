@@ -1,0 +1,97 @@
+"""Configuration of the hybrid planner and its variants (paper Tables "Parameter set" and
+"Partial cost terms")."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from riskplan.planning.refine import RefineConfig
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    """Risk-aware goal sampling (paper Sec. "Risk-aware Goal State Selection").
+
+    Attributes
+    ----------
+    horizon : planning horizon T [s] (Table "Parameter set": 3 s)
+    dt : step [s] (0.1 s)
+    dx : longitudinal sampling density along the reference path [m] (2 m)
+    dy : lateral sampling density [m] (2 m)
+    dtheta : orientation sampling density around the path tangent [rad] (0.16 rad)
+    n_theta_side : heading samples on each side of the tangent (ours: 2, i.e. 5 headings)
+    p_coll_max : goal-state collision threshold (Table "Parameter set": 0.01)
+    keep_lowest : goal states kept when all exceed the threshold (paper: 100)
+    ego_sigma : standard deviation of the ego position [m] in every risk evaluation (ours)
+    """
+
+    horizon: float = 3.0
+    dt: float = 0.1
+    dx: float = 2.0
+    dy: float = 2.0
+    dtheta: float = 0.16
+    n_theta_side: int = 2
+    p_coll_max: float = 0.01
+    keep_lowest: int = 100
+    ego_sigma: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "dt", "dx", "dy", "dtheta", "ego_sigma"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SamplingConfig.{name} must be positive")
+        if not 0 < self.p_coll_max < 1 or self.keep_lowest < 1 or self.n_theta_side < 0:
+            raise ValueError("SamplingConfig needs 0 < p_coll_max < 1, keep_lowest >= 1, n_theta_side >= 0")
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.horizon / self.dt))
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Weights of the partial cost terms (paper Table "Partial cost terms"; (.) = terminal).
+
+    Attributes
+    ----------
+    velocity, velocity_terminal : w_v = 1 (4), on (v - v_ref)^2
+    acceleration : w_a = 0.1, on (a / a_bar_long)^2
+    jerk : w_jerk = 0.1, on (da/dt / jerk_max)^2
+    path, path_terminal : w_d = 1 (4), on the squared distance to the reference path
+    orientation, orientation_terminal : w_theta = 1 (1), on (theta - theta_ref)^2
+    collision : w_coll = 10, on C_coll = (100 P_c,zeta)^2
+    road : penalty per metre of footprint-centre excursion beyond the road bounds (ours; the
+        paper bounds only the goal states)
+    """
+
+    velocity: float = 1.0
+    velocity_terminal: float = 4.0
+    acceleration: float = 0.1
+    jerk: float = 0.1
+    path: float = 1.0
+    path_terminal: float = 4.0
+    orientation: float = 1.0
+    orientation_terminal: float = 1.0
+    collision: float = 10.0
+    road: float = 1e4
+
+
+@dataclass(frozen=True)
+class HybridConfig:
+    """The hybrid planner.
+
+    Attributes
+    ----------
+    sampling, cost, refine : the stages' settings
+    refine_backend : "acados" (paper: acados + HPIPM), "ipopt" or "fatrop"
+    refine_attempts : candidates tried in cost order before the braking fallback
+    use_refinement : whether to refine at all (False gives the ``rbfn-only`` variant)
+    torch_threads : threads of the network's inference (1: one planner per process/core)
+    """
+
+    sampling: SamplingConfig = field(default_factory=SamplingConfig)
+    cost: CostWeights = field(default_factory=CostWeights)
+    refine: RefineConfig = field(default_factory=RefineConfig)
+    refine_backend: str = "acados"
+    refine_attempts: int = 3
+    use_refinement: bool = True
+    torch_threads: int = 1

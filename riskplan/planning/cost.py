@@ -1,0 +1,57 @@
+"""Candidate cost (paper eq. cost and Table "Partial cost terms"), vectorised over candidates."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from riskplan.geometry import wrap_angle
+from riskplan.planning.config import CostWeights
+from riskplan.vehicle.limits import available_acceleration
+from riskplan.vehicle.params import BMW_320I, VehicleParams
+
+
+def cost_terms(states: np.ndarray, dt: float, road, p_coll: np.ndarray, weights: CostWeights = CostWeights(),
+               params: VehicleParams = BMW_320I) -> dict[str, np.ndarray]:
+    """Weighted partial costs of candidate trajectories.
+
+    Parameters
+    ----------
+    states : (C, N + 1, 5) [x, y, v, delta, theta] (rear axle), global frame
+    dt : step [s]
+    road : RoadModel (reference path, heading and velocity profiles, lateral bounds)
+    p_coll : (C,) trajectory collision probability P_c,zeta
+
+    Returns
+    -------
+    dict of (C,) arrays: velocity, acceleration, jerk, path, orientation, collision, road
+    (each already multiplied by its weight) and ``total``. Integrals are Riemann sums over the
+    steps after the current one; terminal terms use the last state.
+    """
+    w = weights
+    x = states[:, 1:]
+    s, d = road.project(x[..., :2])
+    v = x[..., 2]
+    dv = v - road.velocity_at(s)
+    dth = wrap_angle(x[..., 4] - road.heading_at(s))
+    acc = np.diff(states[..., 2], axis=-1) / dt  # (C, N)
+    a_bar = np.where(acc < 0, params.a_max, available_acceleration(states[:, :-1, 2], params))
+    jerk = np.diff(acc, axis=-1) / dt
+    # road: the footprint centre's offset must leave half a width to the bounds; the centre's
+    # path coordinates follow from the rear axle's (exact on straight roads)
+    b = params.rear_axle_to_center
+    sc = s + b * np.cos(dth)
+    dc = d + b * np.sin(dth)
+    lo, hi = road.lateral_bounds(sc, margin=0.5 * params.width)
+    excess = np.maximum(lo - dc, 0.0) + np.maximum(dc - hi, 0.0)
+    terms = {
+        "velocity": w.velocity * dt * np.sum(dv**2, -1) + w.velocity_terminal * dv[:, -1] ** 2,
+        "acceleration": w.acceleration * dt * np.sum((acc / a_bar) ** 2, -1),
+        "jerk": w.jerk * dt * np.sum((jerk / params.jerk_max) ** 2, -1),
+        "path": w.path * dt * np.sum(d**2, -1) + w.path_terminal * d[:, -1] ** 2,
+        "orientation": w.orientation * dt * np.sum(dth**2, -1) + w.orientation_terminal * dth[:, -1] ** 2,
+        "collision": w.collision * (100.0 * np.asarray(p_coll)) ** 2,
+        "road": w.road * np.max(excess, -1),
+    }
+    terms["total"] = sum(terms.values())
+    terms["off_road"] = np.max(excess, -1) > 0.0  # not a cost: which candidates leave the road
+    return terms

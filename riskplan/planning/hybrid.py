@@ -1,0 +1,137 @@
+"""The hybrid risk-aware planner (paper Sec. "Methodology", Fig. "Overall planner architecture").
+
+One cycle: risk-aware goal states -> one batched MP-RBFN query -> exact trajectory collision
+probability -> cost ranking -> MPC refinement of the best candidate (acados + HPIPM), accepted
+only if the solver succeeds and the refined trajectory passes the limit check; else the next
+candidate, else a braking fallback. ``rbfn-only`` executes the selected primitive unrefined.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from riskplan.planning.config import HybridConfig
+from riskplan.planning.cost import cost_terms
+from riskplan.planning.fallback import braking_trajectory
+from riskplan.planning.refine import build_refiner, controls_from_states
+from riskplan.planning.registry import register
+from riskplan.planning.risk_eval import pose_risk, trajectory_risk
+from riskplan.planning.sampling import sample_goals
+from riskplan.types import Observation, PlanResult, Trajectory
+from riskplan.vehicle.params import BMW_320I, VehicleParams
+
+
+class HybridPlanner:
+    """MP-RBFN candidates + exact risk + cost ranking (+ MPC refinement).
+
+    Parameters
+    ----------
+    config : HybridConfig (``use_refinement=False`` is the ``rbfn-only`` variant)
+    model : an MP-RBFN model (default: the checkpoint shipped in the package)
+    refiner : a refinement backend (default: built from ``config.refine_backend``)
+    """
+
+    def __init__(self, config: HybridConfig = HybridConfig(), model=None, refiner=None,
+                 params: VehicleParams = BMW_320I, name: str | None = None) -> None:
+        self.config = config
+        self.params = params
+        self.name = name or ("hybrid" if config.use_refinement else "rbfn-only")
+        if model is None:
+            from riskplan.primitives import load_model
+
+            model = load_model()
+        self.model = model
+        import torch
+
+        torch.set_num_threads(config.torch_threads)  # one planner per process: no thread contention
+        self.refiner = refiner
+        if self.refiner is None and config.use_refinement:
+            self.refiner = build_refiner(config.refine_backend, config.refine, params)
+
+    def reset(self, scenario) -> None:
+        self._road = scenario.road
+
+    def _fallback(self, obs: Observation, reason: str, timings: dict, counts: dict) -> PlanResult:
+        traj = braking_trajectory(obs.ego, obs.road, obs.dt, self.config.sampling.n_steps, params=self.params)
+        return PlanResult(traj, f"fallback: {reason}", True, timings, counts)
+
+    def plan(self, obs: Observation) -> PlanResult:
+        cfg, sc = self.config, self.config.sampling
+        p = self.params
+        ego = np.asarray(obs.ego, dtype=float)
+        road = obs.road
+        timings: dict[str, float] = {}
+        counts: dict[str, int] = {}
+        t0 = time.perf_counter()
+        goals = sample_goals(ego, road, sc.dx, sc.dy, sc.dtheta, sc.n_theta_side, sc.horizon, p)
+        counts["goals_sampled"] = len(goals)
+        t1 = time.perf_counter()
+        timings["sampling"] = t1 - t0
+        p_goal = pose_risk(goals.xy, goals.theta, obs.predictions, sc.n_steps, sc.ego_sigma, p)
+        keep = p_goal <= sc.p_coll_max
+        counts["rejected_risk"] = int((~keep).sum())
+        if not keep.any():
+            keep = np.zeros(len(goals), bool)
+            keep[np.argsort(p_goal, kind="stable")[: sc.keep_lowest]] = True
+            counts["kept_lowest"] = int(keep.sum())
+        goals = goals.subset(np.flatnonzero(keep))
+        t2 = time.perf_counter()
+        timings["goal_risk"] = t2 - t1
+        q = np.empty((len(goals), 8))
+        q[:, :5] = [ego[0], ego[1], ego[4], ego[2], ego[3]]
+        q[:, 5:7] = goals.xy
+        q[:, 7] = goals.theta
+        # one batched query; goals outside the network's training domain are dropped, never used
+        states, inside = self.model.predict(q, out_of_domain="ignore", return_mask=True)
+        counts["rejected_domain"] = int((~inside).sum())
+        states = states[inside]
+        t3 = time.perf_counter()
+        timings["inference"] = t3 - t2
+        if states.shape[0] == 0:
+            timings["total"] = time.perf_counter() - t0
+            return self._fallback(obs, "no goal state inside the MP-RBFN training domain", timings, counts)
+        states[:, 0] = ego  # the primitive starts exactly at the observed state
+        counts["candidates"] = int(states.shape[0])
+        p_traj, _ = trajectory_risk(states, obs.predictions, sc.ego_sigma, p)
+        t4 = time.perf_counter()
+        timings["risk"] = t4 - t3
+        terms = cost_terms(states, obs.dt, road, p_traj, cfg.cost, p)
+        order = np.argsort(terms["total"], kind="stable")
+        counts["rejected_road"] = int(terms["off_road"].sum())
+        t5 = time.perf_counter()
+        timings["cost"] = t5 - t4
+        if not cfg.use_refinement:
+            best = states[order[0]]
+            traj = Trajectory(best, controls_from_states(best, obs.dt), obs.dt)
+            timings["total"] = time.perf_counter() - t0
+            return PlanResult(traj, f"ok (P = {p_traj[order[0]]:.2e})", False, timings, counts)
+        failures = 0
+        status = ""
+        for idx in order[: cfg.refine_attempts]:
+            res = self.refiner.refine(ego, states[idx])
+            if res.success:
+                timings["refinement"] = time.perf_counter() - t5
+                timings["total"] = time.perf_counter() - t0
+                counts["rejected_refinement"] = failures
+                traj = Trajectory(res.states, res.controls, obs.dt)
+                return PlanResult(traj, f"ok (P = {p_traj[idx]:.2e}, {res.status})", False, timings, counts)
+            failures += 1
+            status = res.status
+        timings["refinement"] = time.perf_counter() - t5
+        counts["rejected_refinement"] = failures
+        timings["total"] = time.perf_counter() - t0
+        return self._fallback(obs, f"refinement failed for {failures} candidates ({status})", timings, counts)
+
+
+def _hybrid():
+    return HybridPlanner(HybridConfig())
+
+
+def _rbfn_only():
+    return HybridPlanner(HybridConfig(use_refinement=False))
+
+
+register("hybrid", _hybrid)
+register("rbfn-only", _rbfn_only)

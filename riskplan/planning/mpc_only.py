@@ -1,0 +1,217 @@
+"""The ``mpc-only`` variant (paper Sec. "Experiments"): optimisation without maneuver exploration.
+
+The refinement OCP is extended with the collision-risk cost from the exact probability and the
+road-boundary barrier ``C = log(1 + exp(alpha (d_min - d)))^2`` (d_min = 0.5 m), and initialised
+from the reference path at the current speed. acados cannot differentiate the closed-form
+probability, so the risk enters as a sequence of convex models (sequential convex programming):
+at each outer iteration the exact trajectory probability per step and its finite-difference
+gradient with respect to the position are evaluated at the current iterate, and the residual
+``sqrt(w_coll) * 100 * P`` is linearised in the stage parameters of an acados SQP with HPIPM.
+The road barrier and path tracking use a per-stage linearisation of the reference path
+(reference point, tangent, lateral bounds) as parameters.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from riskplan.planning.acados_support import quiet_c_stdout
+from riskplan.planning.fallback import braking_trajectory
+from riskplan.planning.refine import _combined_expr, _finish
+from riskplan.planning.registry import register
+from riskplan.planning.risk_eval import trajectory_risk
+from riskplan.types import Observation, PlanResult, Trajectory
+from riskplan.vehicle.model import rollout
+from riskplan.vehicle.params import BMW_320I, VehicleParams
+
+N_PARAM = 11  # px, py, th_ref, v_ref, b_left, b_right, r0, jx, jy, x_lin, y_lin
+
+
+@dataclass(frozen=True)
+class MpcOnlyConfig:
+    """Weights of the mpc-only OCP (paper Table "Partial cost terms" where it has them).
+
+    Attributes
+    ----------
+    horizon_steps, dt : N intervals of dt [s] (3 s, 0.1 s)
+    w_path, w_velocity, w_orientation : tracking weights (paper w_d = 1, w_v = 1, w_theta = 1)
+    terminal_factor : terminal weights = factor x stage weights (paper: 4 for v and d)
+    r_diag : control weights [a, v_delta]
+    w_coll : weight of (100 P)^2 (paper w_coll = 10)
+    w_boundary : weight of the road barrier
+    alpha : barrier steepness [1/m]; d_min : barrier margin [m] (paper: 0.5 m)
+    outer_iterations : convexification rounds (risk re-evaluated exactly each round)
+    sqp_iterations : acados SQP iterations per round
+    fd_step : finite-difference step of the risk gradient [m]
+    ego_sigma : ego position standard deviation in the risk [m]
+    """
+
+    horizon_steps: int = 30
+    dt: float = 0.1
+    w_path: float = 1.0
+    w_velocity: float = 1.0
+    w_orientation: float = 1.0
+    terminal_factor: float = 4.0
+    r_diag: tuple[float, float] = (0.1, 10.0)
+    w_coll: float = 10.0
+    w_boundary: float = 10.0
+    alpha: float = 5.0
+    d_min: float = 0.5
+    outer_iterations: int = 3
+    sqp_iterations: int = 5
+    fd_step: float = 0.05
+    ego_sigma: float = 0.1
+
+
+class MpcOnlyPlanner:
+    """Pure optimisation-based planner (acados SQP + HPIPM with exact-risk convexification)."""
+
+    name = "mpc-only"
+
+    def __init__(self, config: MpcOnlyConfig = MpcOnlyConfig(), params: VehicleParams = BMW_320I) -> None:
+        import casadi as ca
+
+        from riskplan.planning.acados_support import build_ocp_solver, template
+        from riskplan.vehicle.model import casadi_dynamics
+
+        self.config, self.params = config, params
+        at = template()
+        n = config.horizon_steps
+        x = ca.SX.sym("x", 5)
+        u = ca.SX.sym("u", 2)
+        p = ca.SX.sym("p", N_PARAM)
+        px, py, th, vr, bl, br, r0, jx, jy, xl, yl = (p[i] for i in range(N_PARAM))
+        e_d = -ca.sin(th) * (x[0] - px) + ca.cos(th) * (x[1] - py)
+        half = 0.5 * params.width
+        dist_l = bl - e_d - half
+        dist_r = br + e_d - half
+        barrier_l = ca.log(1 + ca.exp(config.alpha * (config.d_min - dist_l)))
+        barrier_r = ca.log(1 + ca.exp(config.alpha * (config.d_min - dist_r)))
+        risk = r0 + jx * (x[0] - xl) + jy * (x[1] - yl)
+        common = [e_d, x[2] - vr, x[4] - th, risk, barrier_l, barrier_r]
+        model = at.AcadosModel()
+        model.x, model.u, model.p = x, u, p
+        model.f_expl_expr = casadi_dynamics(x, u, params)
+        model.con_h_expr = _combined_expr(x, u, params)
+        model.cost_y_expr = ca.vertcat(*common, u)
+        model.cost_y_expr_e = ca.vertcat(*common)
+        model.name = "riskplan_mpc_only"
+        ocp = at.AcadosOcp()
+        ocp.model = model
+        ocp.dims.N = n
+        ocp.parameter_values = np.zeros(N_PARAM)
+        wc = config.w_coll * 100.0**2
+        stage = [config.w_path, config.w_velocity, config.w_orientation, wc, config.w_boundary, config.w_boundary]
+        ocp.cost.cost_type = "NONLINEAR_LS"
+        ocp.cost.cost_type_e = "NONLINEAR_LS"
+        ocp.cost.W = np.diag(stage + list(config.r_diag))
+        term = np.array(stage)
+        term[:3] *= config.terminal_factor
+        ocp.cost.W_e = np.diag(term) / config.dt  # acados scales stage costs by dt, not the terminal
+        ocp.cost.yref = np.zeros(8)
+        ocp.cost.yref_e = np.zeros(6)
+        ocp.constraints.x0 = np.zeros(5)
+        ocp.constraints.idxbx = np.array([2, 3])
+        ocp.constraints.lbx = np.array([params.v_min, -params.delta_max])
+        ocp.constraints.ubx = np.array([params.v_max, params.delta_max])
+        ocp.constraints.idxbu = np.array([0, 1])
+        ocp.constraints.lbu = np.array([-params.a_max, -params.v_delta_max])
+        ocp.constraints.ubu = np.array([params.a_max, params.v_delta_max])
+        ocp.constraints.lh = np.array([-1.0])
+        ocp.constraints.uh = np.array([1.0])
+        ocp.constraints.idxsh = np.array([0])
+        ocp.cost.zl = ocp.cost.zu = ocp.cost.Zl = ocp.cost.Zu = np.array([1e3])
+        opts = ocp.solver_options
+        opts.tf = n * config.dt
+        opts.integrator_type = "ERK"
+        opts.sim_method_num_stages = 4
+        opts.sim_method_num_steps = 1
+        opts.qp_solver = "PARTIAL_CONDENSING_HPIPM"
+        opts.hessian_approx = "GAUSS_NEWTON"
+        opts.nlp_solver_type = "SQP"
+        opts.nlp_solver_max_iter = config.sqp_iterations
+        opts.print_level = 0
+        with contextlib.redirect_stdout(io.StringIO()):
+            self._solver = build_ocp_solver(ocp, repr((config, params, "mpc-only-v1")))
+
+    def reset(self, scenario) -> None:
+        pass
+
+    def _stage_params(self, states: np.ndarray, road) -> np.ndarray:
+        s, _ = road.project(states[:, :2])
+        ref, th = road.pose_at(s)
+        th = states[0, 4] + np.angle(np.exp(1j * (road.heading_at(s) - states[0, 4])))
+        lo, hi = road.lateral_bounds(s)
+        out = np.zeros((len(states), N_PARAM))
+        out[:, 0:2] = ref
+        out[:, 2] = th
+        out[:, 3] = road.velocity_at(s)
+        out[:, 4] = hi
+        out[:, 5] = -lo
+        return out
+
+    def _risk_params(self, states: np.ndarray, pred) -> tuple[np.ndarray, float]:
+        cfg = self.config
+        h = cfg.fd_step
+        stack = [states]
+        for dx, dy in ((h, 0.0), (-h, 0.0), (0.0, h), (0.0, -h)):
+            moved = states.copy()
+            moved[:, 0] += dx
+            moved[:, 1] += dy
+            stack.append(moved)
+        p_max, p_steps = trajectory_risk(np.stack(stack), pred, cfg.ego_sigma, self.params)
+        p0 = np.concatenate([[0.0], p_steps[0]])
+        gx = np.concatenate([[0.0], (p_steps[1] - p_steps[2]) / (2 * h)])
+        gy = np.concatenate([[0.0], (p_steps[3] - p_steps[4]) / (2 * h)])
+        return np.stack([p0, gx, gy], -1), float(p_max[0])
+
+    def plan(self, obs: Observation) -> PlanResult:
+        cfg, s = self.config, self._solver
+        n = cfg.horizon_steps
+        ego = np.asarray(obs.ego, dtype=float)
+        t0 = time.perf_counter()
+        # initial guess: the reference path at the current speed (pure-pursuit rollout, no braking)
+        guess = braking_trajectory(ego, obs.road, obs.dt, n, decel=0.0, params=self.params)
+        states, controls = guess.states, guess.controls
+        s.set(0, "lbx", ego)
+        s.set(0, "ubx", ego)
+        solve_time = 0.0
+        risk_time = 0.0
+        status = 0
+        p_now = 0.0
+        for _ in range(cfg.outer_iterations):
+            tr = time.perf_counter()
+            risk, p_now = self._risk_params(states, obs.predictions)
+            risk_time += time.perf_counter() - tr
+            par = self._stage_params(states, obs.road)
+            par[:, 6] = risk[:, 0]
+            par[:, 7:9] = risk[:, 1:3]
+            par[:, 9:11] = states[:, :2]
+            for k in range(n + 1):
+                s.set(k, "p", par[k])
+                s.set(k, "x", states[k])
+                if k < n:
+                    s.set(k, "u", controls[k])
+            tq = time.perf_counter()
+            with quiet_c_stdout():
+                status = s.solve()
+            solve_time += time.perf_counter() - tq
+            controls = np.array([s.get(k, "u") for k in range(n)])
+            states = rollout(ego, controls, obs.dt, self.params)
+        res = _finish(ego, controls, obs.dt, self.params, status in (0, 2), f"acados status {status}",
+                      solve_time, 0)
+        timings = {"risk": risk_time, "refinement": solve_time, "total": time.perf_counter() - t0}
+        counts = {"candidates": 1}
+        if not res.success:
+            traj = braking_trajectory(ego, obs.road, obs.dt, n, params=self.params)
+            return PlanResult(traj, f"fallback: {res.status}", True, timings, counts)
+        return PlanResult(Trajectory(res.states, res.controls, obs.dt), f"ok (P = {p_now:.2e})", False,
+                          timings, counts)
+
+
+register("mpc-only", lambda: MpcOnlyPlanner())

@@ -1,0 +1,337 @@
+"""Trajectory refinement by optimal control (paper eq. mpc-ocp).
+
+Track a reference trajectory (the selected motion primitive) with the kinematic single-track
+model and its limits:
+
+    min  sum_k dt [(x_k - zeta_k)' Q (x_k - zeta_k) + u_k' R u_k] + (x_N - zeta_N)' Q_N (x_N - zeta_N)
+    s.t. x_{k+1} = RK4(x_k, u_k, dt),  bounds on v, delta, a, v_delta,
+         combined-acceleration ellipse (softened with slacks), x_0 = zeta_0.
+
+The terminal state is tied softly (weight Q_N) to the primitive's rather than fixed, so the
+problem stays feasible when the primitive's end is not exactly reachable; the paper's
+``u(T) = 0`` is imposed softly by a larger control weight on the last stage.
+
+Two backends with the same formulation:
+* :class:`AcadosRefiner`: acados SQP with HPIPM (partial condensing), ERK RK4 (one step per
+  interval, the same scheme as :func:`riskplan.vehicle.model.rk4_step`), generated once and cached;
+* :class:`CasadiRefiner`: casadi ``nlpsol`` with IPOPT (or fatrop), used when acados is not
+  available and as the test oracle.
+
+The executed trajectory is always re-simulated with the numpy model from the solver's controls,
+so states and controls are consistent to round-off, and it is accepted only when it passes
+:func:`riskplan.vehicle.limits.check_limits`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from riskplan.planning.acados_support import quiet_c_stdout
+from riskplan.vehicle.limits import check_limits
+from riskplan.vehicle.model import rollout
+from riskplan.vehicle.params import BMW_320I, VehicleParams
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    """Weights and solver settings of the refinement OCP (the paper gives no values for Q, R).
+
+    Attributes
+    ----------
+    horizon_steps, dt : N intervals of dt [s] (paper Table "Parameter set": T = 3 s, 0.1 s)
+    q_diag : state tracking weights for [x, y, v, delta, theta]
+    r_diag : control weights for [a, v_delta]
+    terminal_factor : Q_N = terminal_factor * Q (soft terminal tie)
+    last_control_factor : R on the last stage = factor * R (soft u(T) = 0)
+    slack_weight : L1 and L2 weight of the combined-acceleration slack
+    max_iter : SQP iterations
+    tol : SQP stationarity / residual tolerance
+    globalization : "FIXED_STEP" (full SQP steps; with the exact Hessian they converged where
+        acados' MERIT_BACKTRACKING stalled on tiny steps)
+    levenberg_marquardt : Hessian regularisation of the SQP
+    hessian : "EXACT" (with the constraint's curvature, projected to positive definite) or
+        "GAUSS_NEWTON"; Gauss-Newton ignores the curvature of the active acceleration ellipse
+        and cycled on aggressive primitives from standstill
+    """
+
+    horizon_steps: int = 30
+    dt: float = 0.1
+    q_diag: tuple[float, float, float, float, float] = (10.0, 10.0, 1.0, 1.0, 10.0)
+    r_diag: tuple[float, float] = (0.1, 10.0)
+    terminal_factor: float = 5.0
+    last_control_factor: float = 10.0
+    slack_weight: float = 1e3
+    max_iter: int = 20
+    tol: float = 1e-4
+    globalization: str = "FIXED_STEP"
+    hessian: str = "EXACT"
+    levenberg_marquardt: float = 0.0
+
+
+@dataclass
+class RefineResult:
+    """A refined trajectory.
+
+    Attributes
+    ----------
+    states : (N + 1, 5) re-simulated states; controls : (N, 2)
+    success : solver converged and the limits hold
+    status : solver status text
+    solve_time : seconds in the solver
+    iterations : SQP / interior-point iterations
+    """
+
+    states: np.ndarray
+    controls: np.ndarray
+    success: bool
+    status: str
+    solve_time: float
+    iterations: int = 0
+    info: dict = field(default_factory=dict)
+
+
+def controls_from_states(states: np.ndarray, dt: float) -> np.ndarray:
+    """Finite-difference controls (..., N, 2) [a, v_delta] of a state sequence (..., N + 1, 5)."""
+    return np.stack([np.diff(states[..., 2], axis=-1), np.diff(states[..., 3], axis=-1)], -1) / dt
+
+
+def _finish(x0: np.ndarray, controls: np.ndarray, dt: float, params: VehicleParams, solver_ok: bool,
+            status: str, solve_time: float, iterations: int) -> RefineResult:
+    controls = np.asarray(controls, dtype=float)
+    states = rollout(x0, controls, dt, params)
+    limits = check_limits(states, controls, params, tol=1e-6)
+    ok = bool(solver_ok and np.all(np.isfinite(states)) and limits.ok)
+    if solver_ok and not limits.ok:
+        status = f"{status}; limits violated (max combined {float(limits.max_combined):.2e})"
+    return RefineResult(states, controls, ok, status, solve_time, iterations)
+
+
+def _combined_expr(x, u, params: VehicleParams):
+    """lon^2 + lat^2 of the combined-acceleration ellipse (<= 1 is feasible), casadi; the smooth
+    (conservative) form of the switching velocity."""
+    from riskplan.vehicle.limits import casadi_combined_acceleration_smooth
+
+    return casadi_combined_acceleration_smooth(x[2], x[3], u[0], params) + 1.0
+
+
+class AcadosRefiner:
+    """acados SQP + HPIPM backend (generated once per configuration and cached on disk)."""
+
+    name = "acados"
+
+    def __init__(self, config: RefineConfig = RefineConfig(), params: VehicleParams = BMW_320I) -> None:
+        import casadi as ca
+
+        from riskplan.planning.acados_support import build_ocp_solver, template
+
+        self.config, self.params = config, params
+        at = template()
+        n = config.horizon_steps
+        model = at.AcadosModel()
+        x = ca.SX.sym("x", 5)
+        u = ca.SX.sym("u", 2)
+        from riskplan.vehicle.model import casadi_dynamics
+
+        model.x, model.u = x, u
+        model.f_expl_expr = casadi_dynamics(x, u, params)
+        model.con_h_expr = _combined_expr(x, u, params)
+        model.name = "riskplan_refine"
+        ocp = at.AcadosOcp()
+        ocp.model = model
+        ocp.dims.N = n
+        q = np.diag(config.q_diag)
+        r = np.diag(config.r_diag)
+        ocp.cost.cost_type = "LINEAR_LS"
+        ocp.cost.cost_type_e = "LINEAR_LS"
+        ocp.cost.Vx = np.vstack([np.eye(5), np.zeros((2, 5))])
+        ocp.cost.Vu = np.vstack([np.zeros((5, 2)), np.eye(2)])
+        ocp.cost.Vx_e = np.eye(5)
+        ocp.cost.W = np.block([[q, np.zeros((5, 2))], [np.zeros((2, 5)), r]])
+        ocp.cost.W_e = config.terminal_factor * q
+        ocp.cost.yref = np.zeros(7)
+        ocp.cost.yref_e = np.zeros(5)
+        ocp.constraints.x0 = np.zeros(5)
+        ocp.constraints.idxbx = np.array([2, 3])
+        ocp.constraints.lbx = np.array([params.v_min, -params.delta_max])
+        ocp.constraints.ubx = np.array([params.v_max, params.delta_max])
+        ocp.constraints.idxbx_e = np.array([2, 3])
+        ocp.constraints.lbx_e = ocp.constraints.lbx
+        ocp.constraints.ubx_e = ocp.constraints.ubx
+        ocp.constraints.idxbu = np.array([0, 1])
+        ocp.constraints.lbu = np.array([-params.a_max, -params.v_delta_max])
+        ocp.constraints.ubu = np.array([params.a_max, params.v_delta_max])
+        # lower bound -1 (never active): a bound at the ellipse's minimum 0 made HPIPM return NaN
+        ocp.constraints.lh = np.array([-1.0])
+        ocp.constraints.uh = np.array([1.0])
+        ocp.constraints.idxsh = np.array([0])
+        w = config.slack_weight
+        ocp.cost.zl = ocp.cost.zu = np.array([w])
+        ocp.cost.Zl = ocp.cost.Zu = np.array([w])
+        opts = ocp.solver_options
+        opts.tf = n * config.dt
+        opts.integrator_type = "ERK"
+        opts.sim_method_num_stages = 4
+        opts.sim_method_num_steps = 1
+        opts.qp_solver = "PARTIAL_CONDENSING_HPIPM"
+        opts.hessian_approx = config.hessian
+        if config.hessian == "EXACT":
+            opts.regularize_method = "PROJECT"
+        opts.nlp_solver_type = "SQP"
+        opts.nlp_solver_max_iter = config.max_iter
+        opts.nlp_solver_tol_stat = config.tol
+        opts.nlp_solver_tol_eq = config.tol
+        opts.nlp_solver_tol_ineq = config.tol
+        opts.nlp_solver_tol_comp = config.tol
+        opts.print_level = 0
+        opts.globalization = config.globalization
+        opts.levenberg_marquardt = config.levenberg_marquardt
+        key = repr((config, params, "v1"))
+        with contextlib.redirect_stdout(io.StringIO()):
+            self._solver = build_ocp_solver(ocp, key)
+        self._w = ocp.cost.W
+        self._w_last = ocp.cost.W.copy()
+        self._w_last[5:, 5:] *= config.last_control_factor
+
+    def refine(self, x0: np.ndarray, ref_states: np.ndarray, ref_controls: np.ndarray | None = None
+               ) -> RefineResult:
+        """Track ``ref_states`` (N + 1, 5) from ``x0`` (5,); warm start from the reference."""
+        cfg, s = self.config, self._solver
+        n = cfg.horizon_steps
+        ref_states = np.asarray(ref_states, dtype=float)
+        if ref_controls is None:
+            ref_controls = controls_from_states(ref_states, cfg.dt)
+        ref_controls = np.clip(ref_controls, [-self.params.a_max, -self.params.v_delta_max],
+                               [self.params.a_max, self.params.v_delta_max])
+        x0 = np.asarray(x0, dtype=float)
+        s.reset()  # multipliers of the previous (different) problem are a poor start for this one
+        s.set(0, "lbx", x0)
+        s.set(0, "ubx", x0)
+        for k in range(n):
+            s.set(k, "yref", np.concatenate([ref_states[k], [0.0, 0.0]]))
+            s.set(k, "x", ref_states[k] if k else x0)
+            s.set(k, "u", ref_controls[k])
+        s.cost_set(n - 1, "W", self._w_last)
+        s.set(n, "yref", ref_states[n])
+        s.set(n, "x", ref_states[n])
+        t0 = time.perf_counter()
+        with quiet_c_stdout():
+            status = s.solve()
+        elapsed = time.perf_counter() - t0
+        controls = np.array([s.get(k, "u") for k in range(n)])
+        iters = int(s.get_stats("sqp_iter"))
+        text = {0: "success", 1: "failure", 2: "max iterations", 3: "minimum step", 4: "QP failure"}.get(
+            status, f"status {status}")
+        return _finish(x0, controls, cfg.dt, self.params, status == 0, f"acados {text}", elapsed, iters)
+
+
+class CasadiRefiner:
+    """The same OCP with casadi ``nlpsol`` (IPOPT by default, or fatrop); the test oracle."""
+
+    def __init__(self, config: RefineConfig = RefineConfig(), params: VehicleParams = BMW_320I,
+                 solver: str = "ipopt") -> None:
+        import casadi as ca
+
+        from riskplan.vehicle.model import casadi_rk4_step
+
+        self.config, self.params, self.name = config, params, f"casadi-{solver}"
+        n, dt = config.horizon_steps, config.dt
+        q = np.diag(config.q_diag)
+        r = np.diag(config.r_diag)
+        xs = [ca.MX.sym(f"x{k}", 5) for k in range(n + 1)]
+        us = [ca.MX.sym(f"u{k}", 2) for k in range(n)]
+        ss = [ca.MX.sym(f"s{k}", 1) for k in range(n)]
+        ref = ca.MX.sym("ref", 5, n + 1)
+        x0 = ca.MX.sym("x0", 5)
+        w, g, lbg, ubg, eq = [], [], [], [], []
+        lbw, ubw = [], []
+        cost = 0
+        big = 1e20
+        p = params
+        for k in range(n + 1):
+            w.append(xs[k])
+            lo = [-big, -big, p.v_min, -p.delta_max, -big]
+            hi = [big, big, p.v_max, p.delta_max, big]
+            lbw += lo
+            ubw += hi
+            e = xs[k] - ref[:, k]
+            if k == 0:
+                g.append(xs[0] - x0)
+                lbg += [0.0] * 5
+                ubg += [0.0] * 5
+                eq += [True] * 5
+            if k < n:
+                w += [us[k], ss[k]]
+                lbw += [-p.a_max, -p.v_delta_max, 0.0]
+                ubw += [p.a_max, p.v_delta_max, big]
+                rk = r * (config.last_control_factor if k == n - 1 else 1.0)
+                # acados scales stage costs (slacks included) by the step: an integral over time
+                cost += dt * (ca.mtimes([e.T, q, e]) + ca.mtimes([us[k].T, rk, us[k]]))
+                cost += dt * config.slack_weight * (ss[k] + 0.5 * ss[k] ** 2)
+                g.append(xs[k + 1] - casadi_rk4_step(xs[k], us[k], dt, p))
+                lbg += [0.0] * 5
+                ubg += [0.0] * 5
+                eq += [True] * 5
+                g.append(_combined_expr(xs[k], us[k], p) - ss[k])
+                lbg.append(-1.0)
+                ubg.append(1.0)
+                eq.append(False)
+            else:
+                cost += config.terminal_factor * ca.mtimes([e.T, q, e])
+        nlp = {"x": ca.vertcat(*w), "f": cost, "g": ca.vertcat(*g), "p": ca.vertcat(ca.vec(ref), x0)}
+        opts = {"print_time": False}
+        if solver == "ipopt":
+            opts["ipopt"] = {"print_level": 0, "sb": "yes", "tol": 1e-10, "max_iter": 500}
+        else:
+            opts.update({"structure_detection": "auto", "equality": eq, "fatrop": {"print_level": 0},
+                         "expand": True})
+        self._solver = ca.nlpsol("refine", solver, nlp, opts)
+        self._bounds = dict(lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+        self._n = n
+
+    def refine(self, x0: np.ndarray, ref_states: np.ndarray, ref_controls: np.ndarray | None = None
+               ) -> RefineResult:
+        cfg = self.config
+        n = self._n
+        ref_states = np.asarray(ref_states, dtype=float)
+        if ref_controls is None:
+            ref_controls = controls_from_states(ref_states, cfg.dt)
+        ref_controls = np.clip(ref_controls, [-self.params.a_max, -self.params.v_delta_max],
+                               [self.params.a_max, self.params.v_delta_max])
+        guess = []
+        for k in range(n + 1):
+            guess += list(ref_states[k] if k else x0)
+            if k < n:
+                guess += list(ref_controls[k]) + [0.0]
+        pvec = np.concatenate([ref_states.T.reshape(-1, order="F"), x0])
+        t0 = time.perf_counter()
+        sol = self._solver(x0=guess, p=pvec, **self._bounds)
+        elapsed = time.perf_counter() - t0
+        stats = self._solver.stats()
+        wopt = np.asarray(sol["x"]).ravel()
+        stride = 8
+        controls = np.array([wopt[k * stride + 5: k * stride + 7] for k in range(n)])
+        return _finish(np.asarray(x0, float), controls, cfg.dt, self.params, bool(stats["success"]),
+                       f"{self.name} {stats['return_status']}", elapsed, int(stats.get("iter_count", 0)))
+
+
+def build_refiner(backend: str = "acados", config: RefineConfig = RefineConfig(),
+                  params: VehicleParams = BMW_320I):
+    """``acados`` (falls back to casadi/IPOPT with a warning when acados cannot be built), ``ipopt``
+    or ``fatrop``."""
+    if backend == "acados":
+        try:
+            return AcadosRefiner(config, params)
+        except Exception as exc:  # no compiler, broken wheel: keep planning with the twin
+            import warnings
+
+            warnings.warn(f"acados refiner unavailable ({type(exc).__name__}: {exc}); using casadi/IPOPT",
+                          stacklevel=2)
+            return CasadiRefiner(config, params, "ipopt")
+    if backend in ("ipopt", "fatrop"):
+        return CasadiRefiner(config, params, backend)
+    raise ValueError(f"unknown refinement backend {backend!r}; choose acados, ipopt or fatrop")

@@ -1,0 +1,74 @@
+"""Collision probability of ego poses against Gaussian predictions (wraps :mod:`riskplan.risk`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from riskplan.types import Predictions
+from riskplan.vehicle.params import BMW_320I, VehicleParams
+
+_FAR = 1e7  # where an obstacle does not exist, put it far away: the pruning bound skips the pair
+
+
+def footprint_centers(xy: np.ndarray, theta: np.ndarray, params: VehicleParams = BMW_320I) -> np.ndarray:
+    """Footprint centres (..., 2) [m] of rear-axle poses (..., 2), (...)."""
+    return xy + params.rear_axle_to_center * np.stack([np.cos(theta), np.sin(theta)], -1)
+
+
+def pose_risk(xy: np.ndarray, theta: np.ndarray, pred: Predictions, step: int, ego_sigma: float,
+              params: VehicleParams = BMW_320I) -> np.ndarray:
+    """Max over obstacles of the collision probability of rear-axle poses at prediction ``step``.
+
+    Parameters
+    ----------
+    xy : (G, 2), theta : (G,) rear-axle poses
+
+    Returns
+    -------
+    (G,) probabilities
+    """
+    from riskplan.risk import collision_probability
+
+    g = xy.shape[0]
+    if pred.n_obstacles == 0 or g == 0:
+        return np.zeros(g)
+    step = min(step, pred.n_steps - 1)
+    obs_xy = np.where(pred.valid[:, step, None], pred.xy[:, step], _FAR)
+    c = footprint_centers(xy, theta, params)
+    p = collision_probability(
+        c[:, None], theta[:, None], (ego_sigma**2) * np.eye(2), np.array(params.size),
+        obs_xy[None], pred.heading[None, :, step], pred.cov[None, :, step], pred.size[None],
+        validate=False)
+    return p.max(axis=1)
+
+
+def trajectory_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
+                    params: VehicleParams = BMW_320I) -> tuple[np.ndarray, np.ndarray]:
+    """Trajectory collision probability P_c,zeta = max over steps and obstacles.
+
+    Parameters
+    ----------
+    states : (C, N + 1, 5) candidate states; step k is matched with prediction step k
+
+    Returns
+    -------
+    p_traj : (C,) max over steps 1..N and obstacles
+    p_steps : (C, N) max over obstacles per step
+    """
+    from riskplan.risk import collision_probability
+
+    c, n1 = states.shape[:2]
+    if pred.n_obstacles == 0:
+        return np.zeros(c), np.zeros((c, n1 - 1))
+    k = min(n1, pred.n_steps)
+    x = states[:, 1:k]
+    centers = footprint_centers(x[..., :2], x[..., 4], params)
+    obs_xy = np.where(pred.valid[:, 1:k, None], pred.xy[:, 1:k], _FAR)  # (M, K-1, 2)
+    p = collision_probability(
+        centers[:, :, None], x[:, :, None, 4], (ego_sigma**2) * np.eye(2), np.array(params.size),
+        np.swapaxes(obs_xy, 0, 1)[None], pred.heading[:, 1:k].T[None], np.swapaxes(pred.cov[:, 1:k], 0, 1)[None],
+        pred.size[None, None], validate=False)
+    p_steps = p.max(axis=-1)
+    if k < n1:
+        p_steps = np.concatenate([p_steps, np.repeat(p_steps[:, -1:], n1 - k, axis=1)], axis=1)
+    return p_steps.max(axis=1), p_steps

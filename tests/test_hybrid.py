@@ -1,0 +1,147 @@
+"""The hybrid planner and its variants on synthetic scenes with known answers."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from riskplan.planning.config import HybridConfig, SamplingConfig
+from riskplan.planning.hybrid import HybridPlanner
+from riskplan.planning.refine import RefineResult
+from riskplan.planning.risk_eval import pose_risk
+from riskplan.planning.sampling import sample_goals
+from riskplan.scenario import load_scenario
+from riskplan.scenario.prediction import build_predictor
+from riskplan.sim import SimConfig, simulate
+from riskplan.types import Observation
+from riskplan.vehicle import BMW_320I, check_limits
+
+
+@pytest.fixture(scope="module")
+def model():
+    from riskplan.primitives import load_model
+
+    return load_model(os.environ.get("RISKPLAN_TEST_MODEL"))
+
+
+@pytest.fixture(scope="module")
+def planner(model):
+    return HybridPlanner(HybridConfig(), model=model)
+
+
+def _scene(tmp_path, **kw):
+    from synthetic import straight_road_scenario
+
+    return load_scenario(straight_road_scenario(tmp_path / "s.xml", **kw))
+
+
+def _obs(sc, ego=None, predictor="ground-truth", k=0):
+    pred = build_predictor(predictor).predict(sc.obstacles, k, 30, sc.dt)
+    return Observation(k, sc.ego_initial.copy() if ego is None else ego, pred, sc.road, sc.dt)
+
+
+def test_static_obstacle_in_lane_is_passed_on_the_free_side(tmp_path, planner):
+    sc = _scene(tmp_path, static_obstacles=[(70.0, 0.0)], goal_x=150.0, goal_time=(0, 150))
+    res = simulate(sc, planner, build_predictor("ground-truth"), SimConfig())
+    assert res.outcome == "success", res.detail
+    near = np.abs(res.states[:, 0] + BMW_320I.rear_axle_to_center - 70.0) < 3.0
+    assert near.any() and np.all(res.states[near, 1] > 1.5)  # beside the parked car, in the left lane
+    assert res.feasible is True, res.feasibility_detail
+
+
+def _crossing(t0_y: float = -20.0, speed: float = 5.0, x: float = 50.0) -> np.ndarray:
+    k = np.arange(120)
+    return np.stack([np.full(120, x), t0_y + speed * 0.1 * k, np.full(120, np.pi / 2), np.full(120, speed)], -1)
+
+
+def test_crossing_obstacle_with_rising_uncertainty_is_yielded_to(tmp_path, planner):
+    from test_sim_judge import Scripted
+
+    # 1.5 m/s from y = -4 m: it blocks the ego lane from 0.6 s and the left lane until 7 s, so
+    # neither passing in front nor swerving is possible: the planner has to let it cross
+    kw = dict(dynamic_obstacles=[_crossing(-4.0, 1.5)], goal_x=150.0, goal_time=(0, 200))
+    sc = _scene(tmp_path, **kw)
+    # the scene is a real conflict: holding 10 m/s collides with the crossing car
+    blind = simulate(sc, Scripted(), build_predictor("ground-truth"), SimConfig(check_feasibility=False))
+    assert blind.outcome == "collision" and "obstacle" in blind.detail
+    res = simulate(sc, planner, build_predictor("constant-velocity"), SimConfig())
+    assert res.outcome != "collision", res.detail
+    # it yields: behind where the blind run was when it hit the crossing car
+    k = blind.steps
+    assert res.states[k, 0] < blind.states[k, 0] - 2.0
+
+
+def test_threshold_rejects_risky_goals_and_keeps_the_rest(tmp_path, planner):
+    sc = _scene(tmp_path, static_obstacles=[(45.0, 0.0)])
+    obs = _obs(sc)
+    res = planner.plan(obs)
+    c = res.counts
+    assert c["rejected_risk"] > 0 and "kept_lowest" not in c
+    assert c["goals_sampled"] == c["rejected_risk"] + c["rejected_domain"] + c["candidates"]
+    cfg = planner.config.sampling
+    goals = sample_goals(obs.ego, sc.road, cfg.dx, cfg.dy, cfg.dtheta, cfg.n_theta_side, cfg.horizon)
+    risk = pose_risk(goals.xy, goals.theta, obs.predictions, cfg.n_steps, cfg.ego_sigma)
+    assert int((risk > cfg.p_coll_max).sum()) == c["rejected_risk"]
+
+
+def test_keep_lowest_when_every_goal_is_risky(tmp_path, model):
+    # a huge uncertainty on an obstacle beside the ego makes every goal state risky
+    sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
+                                             + np.outer(np.arange(120), [1.0, 0, 0, 0])])
+    from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
+
+    pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
+    obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
+    cfg = HybridConfig(sampling=SamplingConfig(p_coll_max=1e-6))
+    res = HybridPlanner(cfg, model=model).plan(obs)
+    assert res.counts["kept_lowest"] == min(100, res.counts["goals_sampled"])
+    assert res.counts["rejected_risk"] == res.counts["goals_sampled"]
+    assert not res.fallback
+
+
+def test_refined_trajectory_satisfies_all_limits(tmp_path, planner):
+    sc = _scene(tmp_path, static_obstacles=[(60.0, 0.0)])
+    res = planner.plan(_obs(sc))
+    assert not res.fallback, res.status
+    traj = res.trajectory
+    assert check_limits(traj.states, traj.controls).ok
+    np.testing.assert_allclose(traj.states[0], sc.ego_initial)
+    assert set(res.timings) >= {"sampling", "goal_risk", "inference", "risk", "cost", "refinement", "total"}
+
+
+class _FailingRefiner:
+    name = "failing"
+
+    def __init__(self):
+        self.calls = 0
+
+    def refine(self, x0, ref_states, ref_controls=None):
+        self.calls += 1
+        return RefineResult(ref_states, np.zeros((30, 2)), False, "injected failure", 0.0)
+
+
+def test_injected_refinement_failure_falls_back_to_braking(tmp_path, model):
+    sc = _scene(tmp_path)
+    failing = _FailingRefiner()
+    res = HybridPlanner(HybridConfig(refine_attempts=3), model=model, refiner=failing).plan(_obs(sc))
+    assert failing.calls == 3 and res.counts["rejected_refinement"] == 3
+    assert res.fallback and res.status.startswith("fallback") and "injected failure" in res.status
+    v = res.trajectory.v
+    assert v[-1] < v[0] and np.all(np.diff(v) <= 1e-9)
+    assert check_limits(res.trajectory.states, res.trajectory.controls).ok
+
+
+def test_start_from_standstill(tmp_path, planner):
+    sc = _scene(tmp_path, ego_v=0.0)
+    res = planner.plan(_obs(sc))
+    assert not res.fallback, res.status
+    assert res.trajectory.v[-1] > 1.0
+
+
+def test_rbfn_only_executes_the_primitive(tmp_path, model):
+    sc = _scene(tmp_path)
+    res = HybridPlanner(HybridConfig(use_refinement=False), model=model).plan(_obs(sc))
+    assert "refinement" not in res.timings and not res.fallback
+    np.testing.assert_allclose(res.trajectory.states[0], sc.ego_initial)

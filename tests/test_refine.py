@@ -1,0 +1,76 @@
+"""MPC refinement: acados + HPIPM against casadi + IPOPT (and fatrop) on the same OCP."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from riskplan.planning.refine import AcadosRefiner, CasadiRefiner, RefineConfig, build_refiner
+from riskplan.vehicle import check_limits
+from riskplan.vehicle.model import rollout
+
+
+def _lane_change(v: float, offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """A quintic lane change (not exactly feasible for the model) as a reference."""
+    t = np.linspace(0, 3, 31)
+    tau = t / 3
+    ref = np.zeros((31, 5))
+    ref[:, 0] = v * t
+    ref[:, 1] = offset * (10 * tau**3 - 15 * tau**4 + 6 * tau**5)
+    ref[:, 2] = v
+    ref[:, 4] = np.arctan2(np.gradient(ref[:, 1]), np.gradient(ref[:, 0]))
+    curv = np.gradient(ref[:, 4]) / np.maximum(np.gradient(ref[:, 0]), 1e-6)
+    ref[:, 3] = np.arctan(curv * 2.5788)
+    return np.array([0.0, 0.0, v, 0.0, 0.0]), ref
+
+
+@pytest.fixture(scope="module")
+def tight():
+    cfg = RefineConfig(tol=1e-9, max_iter=100)
+    return AcadosRefiner(cfg), CasadiRefiner(cfg, solver="ipopt")
+
+
+@pytest.mark.parametrize("v, offset", [(10.0, 3.5), (20.0, -2.0), (4.0, 1.0)])
+def test_acados_matches_ipopt(tight, v, offset):
+    acados, ipopt = tight
+    x0, ref = _lane_change(v, offset)
+    a = acados.refine(x0, ref)
+    b = ipopt.refine(x0, ref)
+    assert a.success and b.success, (a.status, b.status)
+    np.testing.assert_allclose(a.states, b.states, atol=1e-6)
+    np.testing.assert_allclose(a.controls, b.controls, atol=1e-5)
+
+
+def test_fatrop_backend_agrees_with_ipopt():
+    cfg = RefineConfig()
+    x0, ref = _lane_change(12.0, 3.0)
+    a = CasadiRefiner(cfg, solver="fatrop").refine(x0, ref)
+    b = CasadiRefiner(cfg, solver="ipopt").refine(x0, ref)
+    assert a.success and b.success
+    np.testing.assert_allclose(a.states, b.states, atol=1e-5)
+
+
+def test_refined_trajectory_satisfies_every_limit_and_is_consistent():
+    refiner = build_refiner("acados")
+    x0, ref = _lane_change(25.0, 10.0)  # aggressive: the reference itself violates the ellipse
+    ref_limits = check_limits(ref, np.diff(ref[:, 2:4], axis=0) / 0.1)
+    assert not ref_limits.ok
+    res = refiner.refine(x0, ref)
+    assert res.success, res.status
+    assert check_limits(res.states, res.controls).ok
+    np.testing.assert_allclose(res.states, rollout(x0, res.controls, 0.1), atol=1e-12)
+    np.testing.assert_allclose(res.states[0], x0)
+
+
+def test_exact_reference_is_reproduced():
+    x0 = np.array([0.0, 0.0, 8.0, 0.05, 0.2])
+    u = np.tile([0.5, -0.02], (30, 1))
+    ref = rollout(x0, u, 0.1)
+    res = build_refiner("acados", RefineConfig(r_diag=(1e-6, 1e-6), tol=1e-9, max_iter=50)).refine(x0, ref, u)
+    assert res.success
+    np.testing.assert_allclose(res.states, ref, atol=1e-3)
+
+
+def test_unknown_backend():
+    with pytest.raises(ValueError, match="unknown refinement backend"):
+        build_refiner("nope")
