@@ -91,7 +91,8 @@ def test_run_json_has_the_promised_fields(capsys):
 
 def test_console_entry_point_exit_code_and_clean_stderr(tmp_path):
     exe = [sys.executable, "-m", "riskplan.cli"]
-    proc = subprocess.run(exe + ["run", str(tmp_path / "missing.xml"), "--planner", "follow"], capture_output=True, text=True,
+    args = ["run", str(tmp_path / "missing.xml"), "--planner", "follow"]
+    proc = subprocess.run(exe + args, capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "no such file" in proc.stderr
