@@ -113,3 +113,13 @@ def test_params_validation():
 
     with pytest.raises(ValueError, match="wheelbase"):
         VehicleParams(wheelbase=-1.0)
+
+
+def test_single_trajectory_fast_path_matches_the_batched_scheme():
+    rng = np.random.default_rng(3)
+    x0 = np.array([1.0, 2.0, 9.0, 0.1, 0.4])
+    u = rng.normal(size=(30, 2)) * [1.0, 0.1]
+    batched = rollout(x0[None], u[None], 0.1)[0]
+    np.testing.assert_allclose(rollout(x0, u, 0.1), batched, rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(rollout(x0, u, 0.1, substeps=3), rollout(x0[None], u[None], 0.1, substeps=3)[0],
+                               rtol=1e-13, atol=1e-12)

@@ -134,3 +134,57 @@ def quiet_c_stdout():
         os.dup2(saved, 1)
         os.close(saved)
         os.close(devnull)
+
+
+class StageIO:
+    """Lean per-stage setters/getters of a generated acados solver.
+
+    ``AcadosOcpSolver.set``/``get`` re-declare ctypes signatures and check dimensions on every
+    call (~30 us each); a refinement sets ~90 stage vectors, so the planner uses these direct
+    calls of the same C functions (~3 us each). Arrays must be contiguous float64 of the right size.
+    """
+
+    def __init__(self, solver) -> None:
+        from ctypes import POINTER, c_char_p, c_double, c_int, c_void_p
+
+        self._s = solver
+        lib = solver.shared_lib
+        sig = [c_void_p, c_void_p, c_void_p, c_int, c_char_p, c_void_p]
+        self._out_set = lib.ocp_nlp_out_set
+        self._out_set.argtypes = sig
+        self._cost_set = lib.ocp_nlp_cost_model_set
+        self._cost_set.argtypes = sig
+        self._con_set = lib.ocp_nlp_constraints_model_set
+        self._con_set.argtypes = sig
+        self._out_get = lib.ocp_nlp_out_get
+        self._out_get.argtypes = sig
+        self._ptr = POINTER(c_double)
+
+    def _p(self, arr):
+        return arr.ctypes.data
+
+    def set_x(self, stage: int, value) -> None:
+        s = self._s
+        self._out_set(s.nlp_config, s.nlp_dims, s.nlp_out, stage, b"x", self._p(value))
+
+    def set_u(self, stage: int, value) -> None:
+        s = self._s
+        self._out_set(s.nlp_config, s.nlp_dims, s.nlp_out, stage, b"u", self._p(value))
+
+    def set_yref(self, stage: int, value) -> None:
+        s = self._s
+        self._cost_set(s.nlp_config, s.nlp_dims, s.nlp_in, stage, b"yref", self._p(value))
+
+    def set_bounds_x0(self, value) -> None:
+        s = self._s
+        self._con_set(s.nlp_config, s.nlp_dims, s.nlp_in, 0, b"lbx", self._p(value))
+        self._con_set(s.nlp_config, s.nlp_dims, s.nlp_in, 0, b"ubx", self._p(value))
+
+    def get_u_all(self, n: int, nu: int):
+        import numpy as np
+
+        out = np.empty((n, nu))
+        s = self._s
+        for k in range(n):
+            self._out_get(s.nlp_config, s.nlp_dims, s.nlp_out, k, b"u", self._p(out[k]))
+        return out

@@ -193,9 +193,12 @@ class AcadosRefiner:
         key = repr((config, params, "v1"))
         with contextlib.redirect_stdout(io.StringIO()):
             self._solver = build_ocp_solver(ocp, key)
-        self._w = ocp.cost.W
-        self._w_last = ocp.cost.W.copy()
-        self._w_last[5:, 5:] *= config.last_control_factor
+        from riskplan.planning.acados_support import StageIO
+
+        self._io = StageIO(self._solver)
+        w_last = ocp.cost.W.copy()
+        w_last[5:, 5:] *= config.last_control_factor
+        self._solver.cost_set(n - 1, "W", w_last)
 
     def refine(self, x0: np.ndarray, ref_states: np.ndarray, ref_controls: np.ndarray | None = None
                ) -> RefineResult:
@@ -207,22 +210,25 @@ class AcadosRefiner:
             ref_controls = controls_from_states(ref_states, cfg.dt)
         ref_controls = np.clip(ref_controls, [-self.params.a_max, -self.params.v_delta_max],
                                [self.params.a_max, self.params.v_delta_max])
-        x0 = np.asarray(x0, dtype=float)
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        io_ = self._io
         s.reset()  # multipliers of the previous (different) problem are a poor start for this one
-        s.set(0, "lbx", x0)
-        s.set(0, "ubx", x0)
+        io_.set_bounds_x0(x0)
+        yref = np.zeros((n, 7))
+        yref[:, :5] = ref_states[:n]
+        ref_states = np.ascontiguousarray(ref_states)
+        ref_controls = np.ascontiguousarray(ref_controls)
         for k in range(n):
-            s.set(k, "yref", np.concatenate([ref_states[k], [0.0, 0.0]]))
-            s.set(k, "x", ref_states[k] if k else x0)
-            s.set(k, "u", ref_controls[k])
-        s.cost_set(n - 1, "W", self._w_last)
-        s.set(n, "yref", ref_states[n])
-        s.set(n, "x", ref_states[n])
+            io_.set_yref(k, yref[k])
+            io_.set_x(k, ref_states[k] if k else x0)
+            io_.set_u(k, ref_controls[k])
+        io_.set_yref(n, ref_states[n])
+        io_.set_x(n, ref_states[n])
         t0 = time.perf_counter()
         with quiet_c_stdout():
             status = s.solve()
         elapsed = time.perf_counter() - t0
-        controls = np.array([s.get(k, "u") for k in range(n)])
+        controls = io_.get_u_all(n, 2)
         iters = int(s.get_stats("sqp_iter"))
         text = {0: "success", 1: "failure", 2: "max iterations", 3: "minimum step", 4: "QP failure"}.get(
             status, f"status {status}")

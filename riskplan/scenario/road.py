@@ -52,6 +52,8 @@ class RoadModel:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_tree", cKDTree(self.xy))
+        object.__setattr__(self, "_cos", np.cos(self.theta))
+        object.__setattr__(self, "_sin", np.sin(self.theta))
 
     @property
     def length(self) -> float:
@@ -76,24 +78,14 @@ class RoadModel:
         points = np.asarray(points, dtype=float)
         flat = points.reshape(-1, 2)
         _, idx = self._tree.query(flat)
-        n = len(self.s)
-        best_s = np.empty(len(flat))
-        best_d = np.full(len(flat), np.inf)
-        for i0 in (np.maximum(idx - 1, 0), np.minimum(idx, n - 2)):
-            a, b = self.xy[i0], self.xy[i0 + 1]
-            ab = b - a
-            seg_len = np.linalg.norm(ab, axis=1)
-            u = ab / seg_len[:, None]
-            rel = flat - a
-            t = np.clip(np.einsum("ij,ij->i", rel, u), 0.0, seg_len)
-            foot = a + t[:, None] * u
-            dist = np.linalg.norm(flat - foot, axis=1)
-            better = dist < np.abs(best_d)
-            sign = np.sign(u[:, 0] * rel[:, 1] - u[:, 1] * rel[:, 0])
-            sign[sign == 0] = 1.0
-            best_s = np.where(better, self.s[i0] + t, best_s)
-            best_d = np.where(better, sign * dist, best_d)
-        return best_s.reshape(points.shape[:-1]), best_d.reshape(points.shape[:-1])
+        # local linearisation at the nearest vertex: exact on straight pieces; on a curve of
+        # curvature k the error is O(k spacing^2), negligible at 0.5 m spacing
+        rel = flat - self.xy[idx]
+        c, s_ = self._cos[idx], self._sin[idx]
+        along = c * rel[:, 0] + s_ * rel[:, 1]
+        d = -s_ * rel[:, 0] + c * rel[:, 1]
+        s_out = np.clip(self.s[idx] + along, self.s[0], self.s[-1])
+        return s_out.reshape(points.shape[:-1]), d.reshape(points.shape[:-1])
 
     def interp(self, s: np.ndarray, values: np.ndarray) -> np.ndarray:
         """Linear interpolation of per-point ``values`` (N,) at arc lengths ``s`` (...)."""

@@ -75,6 +75,8 @@ def rollout(state0: np.ndarray, controls: np.ndarray, dt: float,
     """
     state = np.asarray(state0, dtype=float)
     controls = np.asarray(controls, dtype=float)
+    if state.ndim == 1 and controls.ndim == 2:
+        return _rollout_single(state, controls, dt / substeps, substeps, params.wheelbase)
     out = [state]
     h = dt / substeps
     for k in range(controls.shape[-2]):
@@ -82,6 +84,32 @@ def rollout(state0: np.ndarray, controls: np.ndarray, dt: float,
             state = rk4_step(state, controls[..., k, :], h, params)
         out.append(state)
     return np.stack(np.broadcast_arrays(*out), -2)
+
+
+def _rollout_single(x0: np.ndarray, controls: np.ndarray, h: float, substeps: int, wheelbase: float) -> np.ndarray:
+    """:func:`rollout` of one trajectory with Python floats (same RK4 scheme, ~10x faster)."""
+    from math import cos, sin, tan
+
+    def f(v, d, th, a, vd):
+        return v * cos(th), v * sin(th), a, vd, v / wheelbase * tan(d)
+
+    out = np.empty((controls.shape[0] + 1, 5))
+    out[0] = x0
+    x, y, v, d, th = (float(c) for c in x0)
+    for k, (a, vd) in enumerate(controls.tolist()):
+        for _ in range(substeps):
+            k1 = f(v, d, th, a, vd)
+            k2 = f(v + 0.5 * h * k1[2], d + 0.5 * h * k1[3], th + 0.5 * h * k1[4], a, vd)
+            k3 = f(v + 0.5 * h * k2[2], d + 0.5 * h * k2[3], th + 0.5 * h * k2[4], a, vd)
+            k4 = f(v + h * k3[2], d + h * k3[3], th + h * k3[4], a, vd)
+            w = h / 6.0
+            x += w * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            y += w * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+            v += w * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+            d += w * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
+            th += w * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
+        out[k + 1] = (x, y, v, d, th)
+    return out
 
 
 def casadi_dynamics(state, control, params: VehicleParams = BMW_320I):
