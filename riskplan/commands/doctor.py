@@ -50,8 +50,18 @@ def _casadi() -> str:
     sol = s(x0=[0, 0], lbg=-10, ubg=10)
     if abs(float(sol["x"][0]) - 1) > 1e-6:
         raise RuntimeError("IPOPT returned a wrong optimum")
-    out.append("ipopt ok")
-    out.append("fatrop plugin present")
+    out.append("IPOPT solves a test NLP")
+    try:
+        import numpy as np
+
+        from riskplan.primitives import solve_min_jerk
+
+        sol = solve_min_jerk(np.array([0.0, 0.0, 0.0, 10.0, 0.0, 30.0, 0.0, 0.0]), solver="fatrop")
+        if sol.status != 0 or abs(float(sol.states[-1, 0]) - 30.0) > 1e-3:
+            raise RuntimeError(f"fatrop minimum-jerk OCP failed (status {sol.status})")
+        out.append("fatrop solves the minimum-jerk OCP (straight 30 m)")
+    except ImportError:
+        out.append("fatrop plugin present")
     return f"casadi {ca.__version__}: " + ", ".join(out)
 
 

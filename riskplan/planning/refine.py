@@ -65,8 +65,8 @@ class RefineConfig:
     r_diag: tuple[float, float] = (0.1, 10.0)
     terminal_factor: float = 5.0
     last_control_factor: float = 10.0
-    slack_weight: float = 1e3
-    max_iter: int = 20
+    slack_weight: float = 1e4
+    max_iter: int = 30
     tol: float = 1e-4
     globalization: str = "FIXED_STEP"
     hessian: str = "EXACT"

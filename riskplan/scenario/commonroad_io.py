@@ -31,6 +31,7 @@ class RoadConfig:
     a_lat_ref : lateral acceleration used to slow the reference velocity in curves [m/s^2]
     v_default : reference velocity when neither a speed limit, a goal velocity nor a goal
         position with a time interval defines one [m/s]
+    max_lateral : longest lateral clearance reported to the planner [m]
     goal_route_tolerance : a route that passes farther than this from the goal region counts as
         no route [m]
     time_limit_factor : a run ends with ``time_limit`` after this factor x the goal's latest step
@@ -44,6 +45,7 @@ class RoadConfig:
     v_default: float = 10.0
     time_limit_factor: float = 1.7
     goal_route_tolerance: float = 5.0
+    max_lateral: float = 15.0
 
 
 def _check_file(path: str) -> None:
@@ -271,6 +273,24 @@ def _goal_shapes(planning_problem):
     return unary_union(shapes) if shapes else None
 
 
+def _corridor(net, route_ids: list[int]) -> set[int]:
+    """Route lanelets plus all lanelets reachable from them by left/right adjacency."""
+    out: set[int] = set()
+    todo = list(route_ids)
+    while todo:
+        lid = todo.pop()
+        if lid in out:
+            continue
+        ll = net.find_lanelet_by_id(lid)
+        if ll is None:
+            continue
+        out.add(lid)
+        for nb in (ll.adj_left, ll.adj_right):
+            if nb is not None and nb not in out:
+                todo.append(nb)
+    return out
+
+
 def _road(cr_scenario, pp, goal: Goal, params: VehicleParams, cfg: RoadConfig, path: str) -> RoadModel:
     import shapely
     from shapely.ops import unary_union
@@ -285,6 +305,7 @@ def _road(cr_scenario, pp, goal: Goal, params: VehicleParams, cfg: RoadConfig, p
             ref = generate_reference_path_from_lanelet_network_and_planning_problem(
                 cr_scenario.lanelet_network, pp)
             raw = np.asarray(ref.reference_path, dtype=float)
+            route_ids = list(getattr(ref, "lanelet_ids", []) or [])
         except Exception as exc:
             raise ScenarioError(f"{path}: no route to the goal ({type(exc).__name__}: {exc})") from None
     if raw.ndim != 2 or len(raw) < 2:
@@ -317,9 +338,14 @@ def _road(cr_scenario, pp, goal: Goal, params: VehicleParams, cfg: RoadConfig, p
     kernel = np.ones(9) / 9.0
     kappa = np.convolve(np.pad(kappa, 4, mode="edge"), kernel, mode="valid")
 
-    polys = [ll.polygon.shapely_object for ll in cr_scenario.lanelet_network.lanelets]
+    # lateral bounds from the road along the route: the route's lanelets and every lanelet
+    # beside them (left/right neighbours, either direction); crossing roads in intersections are
+    # not part of it (with all lanelets the normal rays ran tens of metres along them)
+    net = cr_scenario.lanelet_network
+    corridor = _corridor(net, route_ids) if route_ids else {ll.lanelet_id for ll in net.lanelets}
+    polys = [net.find_lanelet_by_id(i).polygon.shapely_object for i in corridor]
     drivable = unary_union([shapely.make_valid(p).buffer(0.01) for p in polys] or [shapely.Point(0, 0).buffer(0)])
-    d_left, d_right = lateral_clearance(xy, theta, drivable)
+    d_left, d_right = lateral_clearance(xy, theta, drivable, max_dist=cfg.max_lateral)
 
     # Reference velocity: speed limits of the lanelets where the map has them, else the goal's
     # velocity interval, else the average speed that reaches the goal in the middle of its time
