@@ -59,8 +59,9 @@ class CostWeights:
     path, path_terminal : w_d = 1 (4), on the squared distance to the reference path
     orientation, orientation_terminal : w_theta = 1 (1), on (theta - theta_ref)^2
     collision : w_coll = 10, on C_coll = (100 P_c,zeta)^2
-    road : penalty per metre of footprint-centre excursion beyond the road bounds (ours; the
-        paper bounds only the goal states)
+    road : penalty per metre by which a footprint corner leaves the road bounds (ours; the paper
+        bounds only the goal states)
+    road_margin : margin kept from the road bounds by the footprint corners [m] (ours)
     """
 
     velocity: float = 1.0
@@ -73,6 +74,7 @@ class CostWeights:
     orientation_terminal: float = 1.0
     collision: float = 10.0
     road: float = 1e4
+    road_margin: float = 0.1
 
 
 @dataclass(frozen=True)
