@@ -1,0 +1,222 @@
+"""Benchmark of the collision-probability kernels on a planning-cycle batch (one core).
+
+Run:  NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_risk.py [--repeats 7]
+
+Writes benchmarks/results/risk.md (a markdown section) and prints it. The process pins itself to
+one CPU. Both wall-clock and thread CPU time are reported (medians over repeats): the machine may
+run other work in the background, and CPU time is the less disturbed of the two figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import os
+import platform
+import subprocess
+import time
+from pathlib import Path
+
+for _v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import numpy as np  # noqa: E402
+
+from riskplan.risk import (  # noqa: E402
+    collision_probability,
+    gauss_legendre_probability,
+    mahalanobis_probability,
+)
+
+EGO_SIZE = np.array([4.508, 1.61])  # BMW 320i (commonroad vehicle id 2)
+OBS_SIZE = np.array([4.5, 1.9])
+
+
+def planning_scene(c: int = 2000, t: int = 30, m: int = 10, seed: int = 0, obs_var_max: float = 2.0):
+    """Ego candidates (C, T, 1, ...) fanning out ahead; obstacles (1, T, M, ...) within ~50 m.
+
+    Candidates: constant speed 2-15 m/s and constant curvature |k| <= 0.08 1/m over 3 s (dt 0.1 s),
+    ego covariance growing 0.05 -> 0.2 m^2 (isotropic). Obstacles: start uniform in a 100 m x 100 m
+    square around the ego, constant velocity up to ~14 m/s, heading along the velocity, covariance
+    growing from 0.1 I to ``obs_var_max`` I m^2 plus a random along-track elongation.
+    """
+    rng = np.random.default_rng(seed)
+    tt = np.arange(1, t + 1) * 0.1
+    v = rng.uniform(2.0, 15.0, c)
+    k = rng.uniform(-0.08, 0.08, c)
+    s = v[:, None] * tt[None]
+    hd = k[:, None] * s
+    kk = np.where(np.abs(k) < 1e-9, 1e-9, k)[:, None]
+    exy = np.stack([np.sin(hd) / kk, (1 - np.cos(hd)) / kk], -1)[:, :, None, :]
+    ehd = hd[:, :, None]
+    ecov = (0.05 + 0.05 * tt)[None, :, None, None, None] * np.eye(2)
+    o0 = rng.uniform(-50.0, 50.0, (m, 2))
+    ov = rng.uniform(-10.0, 10.0, (m, 2))
+    oxy = (o0[None] + ov[None] * tt[:, None, None])[None]
+    ohd = np.broadcast_to(np.arctan2(ov[:, 1], ov[:, 0])[None, None], (1, t, m))
+    var = 0.1 + (obs_var_max - 0.1) * tt / tt[-1]
+    c_, s_ = np.cos(ohd[0]), np.sin(ohd[0])
+    along = 1.0 + rng.uniform(0.0, 1.0, m)[None, :]
+    ocov = np.empty((1, t, m, 2, 2))
+    ocov[0, :, :, 0, 0] = var[:, None] * (along * c_**2 + s_**2)
+    ocov[0, :, :, 1, 1] = var[:, None] * (along * s_**2 + c_**2)
+    ocov[0, :, :, 0, 1] = ocov[0, :, :, 1, 0] = var[:, None] * (along - 1.0) * c_ * s_
+    return (exy, ehd, ecov, EGO_SIZE, oxy, ohd, ocov, OBS_SIZE)
+
+
+def near_scene(n: int = 60000, seed: int = 1, sig_lo: float = 0.3, sig_hi: float = 1.5):
+    """Worst case for pruning: every pair within a few metres (random headings, correlations)."""
+    rng = np.random.default_rng(seed)
+    exy = np.zeros((n, 2))
+    ang = rng.uniform(-np.pi, np.pi, n)
+    sig = np.exp(rng.uniform(np.log(sig_lo), np.log(sig_hi), n))
+    d = rng.uniform(0.0, 5.0, n) + 4.0 * sig * rng.uniform(0.0, 1.0, n)
+    oxy = d[:, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+    rho = rng.uniform(-0.9, 0.9, n)
+    cov = np.empty((n, 2, 2))
+    cov[:, 0, 0] = sig**2
+    cov[:, 1, 1] = (0.6 * sig) ** 2
+    cov[:, 0, 1] = cov[:, 1, 0] = rho * 0.6 * sig**2
+    return (exy, rng.uniform(-np.pi, np.pi, n), 0.5 * cov, EGO_SIZE, oxy, rng.uniform(-np.pi, np.pi, n),
+            0.5 * cov, OBS_SIZE)
+
+
+def timed(fn, repeats: int):
+    fn()  # warm-up (numba compile / cache load)
+    wall, cpu = [], []
+    for _ in range(repeats):
+        w0, c0 = time.perf_counter(), time.thread_time()
+        out = fn()
+        cpu.append(time.thread_time() - c0)
+        wall.append(time.perf_counter() - w0)
+    return out, float(np.median(wall)), float(np.median(cpu))
+
+
+def machine() -> dict[str, str]:
+    model = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        env = {k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"}  # GNU nproc honours it
+        nproc = subprocess.run(["nproc"], capture_output=True, text=True, env=env).stdout.strip()
+        up = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    except OSError:
+        nproc, up = str(os.cpu_count()), "n/a"
+    return dict(model=model, nproc=nproc, uptime=up, python=platform.python_version())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "risk.md")
+    args = ap.parse_args()
+    info_before = machine()
+    try:
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
+    except (AttributeError, OSError):
+        pass
+    r = args.repeats
+    rows = []
+    cpu_of: dict[str, float] = {}
+
+    def row(name, batch, fn, ref=None, reps=r, note=""):
+        out, wall, cpu = timed(fn, reps)
+        n = out.size
+        err = ""
+        if ref is not None:
+            e = np.abs(np.clip(out, 0, 1) - ref)
+            outside = int(((out < -1e-12) | (out > 1 + 1e-12)).sum())
+            err = f"{e.max():.2e} | {100 * (e > 1e-3).mean():.2f} % | {outside}"
+        else:
+            err = "(reference) | | "
+        cpu_of[f"{name} / {batch}"] = cpu
+        rows.append(f"| {name} | {batch} | {n} | {1e3 * wall:.1f} | {1e3 * cpu:.1f} | {n / cpu:.3g} | {err} | {note} |")
+        return out
+
+    scene = planning_scene()
+    exact = row("exact, raw (every pair)", "planning", lambda: collision_probability(*scene, prune=False,
+                                                                                      validate=False))
+    pr = row("exact, pruned (default)", "planning", lambda: collision_probability(*scene, validate=False),
+             ref=exact, note="bound < 1e-15 -> 0")
+    row("exact, pruned + validate", "planning", lambda: collision_probability(*scene), ref=exact)
+    row("Mahalanobis approx.", "planning", lambda: mahalanobis_probability(*scene, validate=False), ref=exact)
+    row("Gauss-Legendre 21 (published)", "planning",
+        lambda: gauss_legendre_probability(*scene, validate=False), ref=exact, reps=max(3, r // 2))
+    near_frac = float((pr > 0).mean())
+
+    scene2 = planning_scene(obs_var_max=0.5)
+    ex2 = row("exact, raw", "planning, obs cov <= 0.5 m^2", lambda: collision_probability(*scene2, prune=False,
+                                                                                         validate=False))
+    pr2 = row("exact, pruned", "planning, obs cov <= 0.5 m^2",
+              lambda: collision_probability(*scene2, validate=False), ref=ex2)
+    near_frac2 = float((pr2 > 0).mean())
+
+    ns = near_scene()
+    exn = row("exact (no pair prunable)", "near pairs, sigma 0.3-1.5 m",
+              lambda: collision_probability(*ns, validate=False))
+    row("Mahalanobis approx.", "near pairs, sigma 0.3-1.5 m", lambda: mahalanobis_probability(*ns, validate=False),
+        ref=exn)
+    row("Gauss-Legendre 21 (published)", "near pairs, sigma 0.3-1.5 m",
+        lambda: gauss_legendre_probability(*ns, validate=False), ref=exn)
+    ns2 = near_scene(seed=2, sig_lo=0.05, sig_hi=0.2)
+    exs = row("exact (no pair prunable)", "near pairs, sigma 0.05-0.2 m",
+              lambda: collision_probability(*ns2, validate=False))
+    row("Mahalanobis approx.", "near pairs, sigma 0.05-0.2 m",
+        lambda: mahalanobis_probability(*ns2, validate=False), ref=exs)
+    row("Gauss-Legendre 21 (published)", "near pairs, sigma 0.05-0.2 m",
+        lambda: gauss_legendre_probability(*ns2, validate=False), ref=exs)
+
+    info_after = machine()
+    date = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    lines = [
+        "## Collision probability (riskplan.risk)",
+        "",
+        f"Command: `NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_risk.py "
+        f"--repeats {r}` (pinned to one CPU; single-threaded numba kernels)",
+        "",
+        f"Machine: {info_before['model']}, nproc {info_before['nproc']}, Python {info_before['python']}; "
+        f"date {date}.",
+        f"Load before: `{info_before['uptime']}`; after: `{info_after['uptime']}` "
+        "(a background dataset generator at nice 10 may share the CPUs; medians of the repeats, "
+        "CPU = thread CPU time; with the load above, CPU time is inflated too, by sharing the cores' "
+        "caches and execution units).",
+        "",
+        "Planning batch: 2000 candidates x 30 steps x 10 obstacles = 600,000 pairs (ego arrays "
+        "(C, T, 1, ...), obstacles (1, T, M, ...)), obstacles within ~50 m, obstacle covariance 0.1 I "
+        "growing to 2 I m^2 (x1-2 along track) over 3 s, ego 0.05-0.2 I m^2. "
+        f"Pairs left after pruning: {100 * near_frac:.1f} % (with obstacle covariance <= 0.5 m^2: "
+        f"{100 * near_frac2:.1f} %).",
+        "Errors are against the exact raw result of the same batch (for approximations: clipped to [0, 1]; "
+        "'outside' counts raw values outside [-1e-12, 1 + 1e-12]).",
+        "",
+        "| method | batch | pairs | wall [ms] | CPU [ms] | pairs/s (CPU) | max abs error | "
+        "share > 1e-3 | outside [0,1] | note |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+        "Summary against the issue's floors (CPU time, one core):",
+        f"- raw exact throughput {600000 / cpu_of['exact, raw (every pair) / planning']:.3g} /s "
+        "(floor 5e5 /s).",
+        f"- pruned planning batch {1e3 * cpu_of['exact, pruned (default) / planning']:.1f} ms "
+        f"(target < 50 ms; {1e3 * cpu_of['exact, pruned / planning, obs cov <= 0.5 m^2']:.1f} ms with obstacle "
+        "covariance <= 0.5 m^2). Its cost is dominated by the pairs the bound cannot prune: "
+        f"{1e6 * cpu_of['exact (no pair prunable) / near pairs, sigma 0.3-1.5 m'] / 60000:.2f} us per close pair "
+        "(sigma 0.3-1.5 m), about 6 edges per pair within reach of the mean, two Owen's T evaluations "
+        "(4-16 Gauss-Legendre nodes each) per edge.",
+        "- In 'raw' mode every pair gets its Minkowski sum, Cholesky factor and all edges; only edge terms "
+        "whose rigorous bound is below 1e-18 (whitened distance of the edge segment > 9.05) are skipped.",
+        "",
+    ]
+    text = "\n".join(lines)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()

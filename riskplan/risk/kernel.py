@@ -1,0 +1,96 @@
+"""The fused pair loop: Minkowski sum, whitening, pruning and polygon mass for every pair.
+
+The batch is described struct-of-arrays style: an ego table (``n_e`` entries) and an obstacle
+table (``n_o`` entries) hold positions, covariances (s11, s12, s22) and footprint vertices already
+rotated into world orientation; ``shape`` is the broadcast batch shape and ``e_strides`` /
+``o_strides`` give, per batch axis, the step in the ego / obstacle table (0 on broadcast axes).
+The kernel walks the batch in C order and writes one value per pair. It runs on one thread.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .minkowski import merge_into
+from .polymass import polygon_mass
+from .quadrature import gl_polygon_mass
+
+METHOD_EXACT = 0
+METHOD_GL21 = 1
+
+#: Relative diagonal jitter added to S (plus an absolute floor in m^2), so that singular S work.
+JITTER_REL = 1e-14
+JITTER_ABS = 1e-20
+
+
+@nb.njit(cache=True, fastmath=False)
+def pair_kernel(method: int, shape: np.ndarray, e_strides: np.ndarray, o_strides: np.ndarray,
+                exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray, evy: np.ndarray, erad: np.ndarray,
+                oxy: np.ndarray, ocov: np.ndarray, ovx: np.ndarray, ovy: np.ndarray, orad: np.ndarray,
+                prune: bool, x2: float, out: np.ndarray) -> None:
+    """Fill ``out`` (flat, C order over ``shape``) with the pair probabilities.
+
+    Arrays: ``exy (n_e, 2)``, ``ecov (n_e, 3)``, ``evx, evy (n_e, K_e)``, ``erad (n_e,)`` and the
+    same for the obstacle. ``x2`` is the squared pruning threshold in standard deviations.
+    """
+    nd = shape.shape[0]
+    total = out.shape[0]
+    idx = np.zeros(max(nd, 1), dtype=np.int64)
+    ke = evx.shape[1]
+    ko = ovx.shape[1]
+    cx = np.empty(ke + ko)
+    cy = np.empty(ke + ko)
+    ie = 0
+    io = 0
+    for k in range(total):
+        mux = oxy[io, 0] - exy[ie, 0]
+        muy = oxy[io, 1] - exy[ie, 1]
+        s11 = ecov[ie, 0] + ocov[io, 0]
+        s12 = ecov[ie, 1] + ocov[io, 1]
+        s22 = ecov[ie, 2] + ocov[io, 2]
+        eps = JITTER_REL * (s11 + s22) + JITTER_ABS
+        s11 += eps
+        s22 += eps
+        skip = False
+        if prune:
+            m2 = mux * mux + muy * muy
+            rr = erad[ie] + orad[io]
+            if m2 > rr * rr:
+                d = math.sqrt(m2) - rr
+                q = mux * mux * s11 + 2.0 * mux * muy * s12 + muy * muy * s22
+                skip = d * d * m2 >= x2 * q
+        if skip:
+            out[k] = 0.0
+        else:
+            l11 = math.sqrt(s11)
+            l21 = s12 / l11
+            dd = s22 - l21 * l21
+            if dd < eps:
+                dd = eps
+            l22 = math.sqrt(dd)
+            i11 = 1.0 / l11
+            i22 = 1.0 / l22
+            n = merge_into(evx[ie], evy[ie], ovx[io], ovy[io], cx, cy)
+            for v in range(n):
+                z0 = (cx[v] - mux) * i11
+                cy[v] = (cy[v] - muy - l21 * z0) * i22
+                cx[v] = z0
+            if method == METHOD_EXACT:
+                out[k] = polygon_mass(cx, cy, n)
+            else:
+                out[k] = gl_polygon_mass(cx, cy, n)
+        # advance the multi-index (C order)
+        ax = nd - 1
+        while ax >= 0:
+            idx[ax] += 1
+            ie += e_strides[ax]
+            io += o_strides[ax]
+            if idx[ax] < shape[ax]:
+                break
+            ie -= e_strides[ax] * shape[ax]
+            io -= o_strides[ax] * shape[ax]
+            idx[ax] = 0
+            ax -= 1

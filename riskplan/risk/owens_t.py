@@ -1,0 +1,301 @@
+"""Owen's T function and the per-edge terms of the triangle-fan formula, compiled with numba.
+
+Owen's T function is
+
+    T(h, a) = 1/(2 pi) * int_0^a exp(-h^2 (1 + x^2) / 2) / (1 + x^2) dx.
+
+Method (own derivation, no external code):
+
+* ``0 <= a <= 1``: Gauss-Legendre quadrature on ``[0, a]``. The integrand is analytic except
+  for poles at ``x = +-i``; on a Bernstein ellipse of ``[0, 1]`` that stays in ``Re(1 + x^2) > 0``
+  the exponential factor has modulus ``<= 1`` for *every* ``h``, so the quadrature error is
+  bounded uniformly in ``h`` (ellipse parameter ~3.5: below 1e-17 with 16 nodes). For
+  ``h < 2`` the pole is removed first, ``2 pi T = atan(a) - int_0^a (1 - e^{-h^2 (1+x^2)/2}) /
+  (1 + x^2) dx`` (an entire integrand), which converges much faster. The node count (4 to 16)
+  is taken per (h, a) cell from a table: the smallest count with absolute error <= 1e-16 and
+  relative error <= 1e-9 against ``scipy.special.owens_t`` on a grid of the cell. With nodes
+  ``x_i = a s_i`` the integrand factors into ``exp(-h^2/2) exp(-(h a)^2 s_i^2/2) / (1 + a^2 s_i^2)``,
+  so the two ends of an edge that share ``h a`` share their exponentials
+  (:func:`owens_t_core_pair`).
+  Measured (tests/risk/test_owens_t.py, dense grid incl. large h, a near 1, a > 1 up to 1e8 and
+  inf): absolute error <= 2e-16, relative error <= 1e-9 wherever T > 1e-12.
+* ``h >= 9.5``: ``0 <= T(h, a) <= exp(-h^2/2) / 8 < 3e-21``; returns 0.
+* ``a > 1``: the identity ``T(h, a) = Q(h)/2 + Q(ah)/2 - Q(h) Q(ah) - T(ah, 1/a)`` with
+  ``Q = 1 - Phi`` (upper normal tail, from ``erfc``, so small tails keep relative accuracy).
+* ``a < 0`` or ``h < 0``: ``T`` is odd in ``a`` and even in ``h``.
+
+All functions here are scalar ``@njit`` functions meant to be inlined into the fused kernels of
+:mod:`riskplan.risk.exact`; :func:`owens_t` is a small vectorised wrapper used by the tests.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+__all__ = ["owens_t", "H_CUT"]
+
+#: Beyond this distance (whitened units) Owen's T terms are below 3e-21 and are returned as 0.
+H_CUT = 9.5
+#: Edges whose squared whitened distance from the origin exceeds this contribute < 1e-18; skipped.
+D2_CUT = 82.0
+_TWO_PI = 2.0 * math.pi
+_INV_SQRT2 = 1.0 / math.sqrt(2.0)
+_H_SPLIT = 2.0  # below: the split form (atan minus an entire integrand), above: direct
+
+
+def _gl_table(nmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row ``n``: Gauss-Legendre nodes, squared nodes and weights of the n-point rule on [0, 1]."""
+    x1 = np.zeros((nmax + 1, nmax))
+    x2 = np.zeros((nmax + 1, nmax))
+    w = np.zeros((nmax + 1, nmax))
+    for n in range(1, nmax + 1):
+        s, ws = np.polynomial.legendre.leggauss(n)
+        x = 0.5 * (1.0 + s)
+        x1[n, :n] = x
+        x2[n, :n] = x * x
+        w[n, :n] = 0.5 * ws
+    return x1, x2, w
+
+
+_GL_X1, _GL_X2, _GL_W = _gl_table(20)
+# Node counts per (h bin, a bin) cell: the smallest n with absolute error <= 1e-16 and relative
+# error <= 1e-9 against scipy.special.owens_t on a 60 x 30 grid of the cell (re-checked on a
+# denser grid in tests/risk/test_owens_t.py).
+# a bins: [0, 1/8), ..., [7/8, 1]. Split form h bins: [0, .5), [.5, 1), [1, 1.5), [1.5, 2).
+_N_SPLIT = np.array([[4, 4, 5, 5, 5, 5, 6, 6], [4, 5, 5, 6, 6, 7, 7, 7],
+                     [5, 5, 6, 7, 7, 8, 8, 9], [5, 6, 6, 7, 8, 8, 9, 9]], dtype=np.int64)
+# Direct form h bins: [2, 2.75), [2.75, 3.5), [3.5, 4.25), [4.25, 5), [5, 6), [6, 7), [7, 8), [8, 9.5).
+_N_DIRECT = np.array([[5, 6, 8, 9, 10, 10, 11, 12], [5, 6, 8, 9, 10, 10, 11, 12],
+                      [5, 6, 8, 8, 10, 10, 11, 12], [5, 6, 7, 8, 9, 10, 11, 12],
+                      [5, 6, 7, 9, 9, 11, 12, 12], [5, 7, 8, 9, 11, 12, 12, 14],
+                      [5, 7, 9, 10, 11, 12, 14, 15], [5, 7, 9, 11, 12, 14, 15, 16]], dtype=np.int64)
+
+
+@nb.njit(cache=True, fastmath=False, inline="always")
+def q_tail(x: float) -> float:
+    """Upper standard-normal tail Q(x) = 1 - Phi(x) (0 for x > 9.6, where Q < 4e-22)."""
+    if x > 9.6:
+        return 0.0
+    return 0.5 * math.erfc(x * _INV_SQRT2)
+
+
+@nb.njit(cache=True, fastmath=False, inline="always")
+def _n_nodes(h: float, a: float) -> int:
+    """Gauss-Legendre node count for T(h, a), 0 <= a <= 1, h < H_CUT (tables above)."""
+    ab = int(a * 8.0)
+    if ab > 7:
+        ab = 7
+    if h < _H_SPLIT:
+        return _N_SPLIT[int(h * 2.0), ab]
+    if h < 5.0:
+        hb = int((h - 2.0) / 0.75)
+        if hb > 3:
+            hb = 3
+    else:
+        hb = 4 + int(h - 5.0)
+        if hb > 7:
+            hb = 7
+    return _N_DIRECT[hb, ab]
+
+
+@nb.njit(cache=True, fastmath=False, inline="always")
+def _finish(p: float, a: float, s0: float, s1: float) -> float:
+    """T(p, a) from the rule sums ``s0 = sum w/y``, ``s1 = sum w g/y`` (y = 1 + a^2 x^2)."""
+    e = math.exp(-0.5 * p * p)
+    if p < _H_SPLIT:
+        # split form: [atan(a) - a sum w (1 - e g)/y] / (2 pi) -- the integrand is entire
+        return (math.atan(a) - a * s0 + a * e * s1) / _TWO_PI
+    return a * e * s1 / _TWO_PI
+
+
+@nb.njit(cache=True, fastmath=False)
+def owens_t_core(h: float, a: float) -> float:
+    """Owen's T for ``h >= 0`` and ``0 <= a <= 1`` (Gauss-Legendre, see module docstring).
+
+    With nodes ``x_i = a s_i`` the integrand factors as ``exp(-h^2/2) g_i / y_i``,
+    ``g_i = exp(-(h a)^2 s_i^2 / 2)``, ``y_i = 1 + a^2 s_i^2``.
+    """
+    if h >= H_CUT or a <= 0.0:
+        return 0.0
+    n = _n_nodes(h, a)
+    aa = a * a
+    c = 0.5 * (h * a) * (h * a)
+    s0 = 0.0
+    s1 = 0.0
+    for i in range(n):
+        x2 = _GL_X2[n, i]
+        r = _GL_W[n, i] / (1.0 + aa * x2)
+        s0 += r
+        s1 += r * math.exp(-c * x2)
+    return _finish(h, a, s0, s1)
+
+
+@nb.njit(cache=True, fastmath=False)
+def owens_t_core_pair(q: float, p1: float, p2: float) -> tuple[float, float]:
+    """``(T(p1, q/p1), T(p2, q/p2))`` for ``p1, p2 >= q >= 0``, sharing the factors
+    ``g_i = exp(-q^2 s_i^2 / 2)`` (same ``q = p a`` at both ends); the larger node count is used.
+    """
+    if q <= 0.0:
+        return 0.0, 0.0
+    on1 = p1 < H_CUT
+    on2 = p2 < H_CUT
+    if not (on1 or on2):
+        return 0.0, 0.0
+    a1 = q / p1
+    a2 = q / p2
+    n = 0
+    if on1:
+        n = _n_nodes(p1, a1)
+    if on2:
+        n2 = _n_nodes(p2, a2)
+        if n2 > n:
+            n = n2
+    c = 0.5 * q * q
+    aa1 = a1 * a1
+    aa2 = a2 * a2
+    s01 = 0.0
+    s11 = 0.0
+    s02 = 0.0
+    s12 = 0.0
+    for i in range(n):
+        x2 = _GL_X2[n, i]
+        w = _GL_W[n, i]
+        g = math.exp(-c * x2)
+        r1 = w / (1.0 + aa1 * x2)
+        r2 = w / (1.0 + aa2 * x2)
+        s01 += r1
+        s11 += r1 * g
+        s02 += r2
+        s12 += r2 * g
+    t1 = _finish(p1, a1, s01, s11) if on1 else 0.0
+    t2 = _finish(p2, a2, s02, s12) if on2 else 0.0
+    return t1, t2
+
+
+@nb.njit(cache=True, fastmath=False)
+def owens_t_core_diff(h: float, a1: float, a2: float) -> float:
+    """``T(h, a2) - T(h, a1)`` for ``0 <= a1 <= a2 <= 1`` as one quadrature over ``[a1, a2]``.
+
+    Uses the node count of ``T(h, a2)``: the Bernstein-ellipse error bound of a sub-interval is
+    never larger than that of ``[0, a2]`` (same singularities, nested ellipses).
+    """
+    if h >= H_CUT or a2 <= a1:
+        return 0.0
+    n = _n_nodes(h, a2)
+    lam = 0.5 * h * h
+    ln = a2 - a1
+    s0 = 0.0
+    s1 = 0.0
+    for i in range(n):
+        x = a1 + ln * _GL_X1[n, i]
+        xx = x * x
+        r = _GL_W[n, i] / (1.0 + xx)
+        s0 += r
+        s1 += r * math.exp(-lam * xx)
+    e = math.exp(-lam)
+    if h < _H_SPLIT:
+        # atan(a2) - atan(a1) = atan((a2 - a1) / (1 + a1 a2)) for a1, a2 >= 0
+        return (math.atan(ln / (1.0 + a1 * a2)) - ln * s0 + ln * e * s1) / _TWO_PI
+    return ln * e * s1 / _TWO_PI
+
+
+@nb.njit(cache=True, fastmath=False)
+def owens_t_scalar(h: float, a: float) -> float:
+    """Owen's T for any real ``h`` and ``a`` (``a = +-inf`` allowed)."""
+    h = abs(h)
+    sign = 1.0
+    if a < 0.0:
+        a = -a
+        sign = -1.0
+    if a <= 1.0:
+        return sign * owens_t_core(h, a)
+    if math.isinf(a):
+        return sign * 0.5 * q_tail(h)
+    ah = a * h
+    qh = q_tail(h)
+    qah = q_tail(ah)
+    return sign * (0.5 * qh + 0.5 * qah - qh * qah - owens_t_core(ah, 1.0 / a))
+
+
+@nb.njit(cache=True, fastmath=False)
+def edge_f(h: float, t: float) -> float:
+    """``T(h, t / h)`` for ``h >= 0``, ``t >= 0`` (limit ``1/4`` for ``h -> 0``, ``t > 0``)."""
+    if t <= h:
+        if t <= 0.0:
+            return 0.0
+        return owens_t_core(h, t / h)
+    qh = q_tail(h)
+    qt = q_tail(t)
+    return 0.5 * qh + 0.5 * qt - qh * qt - owens_t_core(t, h / t)
+
+
+@nb.njit(cache=True, fastmath=False)
+def _edge_same_sign(h: float, t1: float, t2: float) -> float:
+    """``T(h, t2/h) - T(h, t1/h)`` for ``0 <= t1 <= t2``; cancellation-free when ``t1 > h``."""
+    if t1 > h:
+        # both ends use the a > 1 identity; the Q(h)/2 terms cancel analytically
+        q1 = q_tail(t1)
+        q2 = q_tail(t2)
+        c1, c2 = owens_t_core_pair(h, t1, t2)
+        return (0.5 - q_tail(h)) * (q2 - q1) - c2 + c1
+    if t2 <= h:
+        return owens_t_core_diff(h, t1 / h, t2 / h)
+    return edge_f(h, t2) - edge_f(h, t1)
+
+
+@nb.njit(cache=True, fastmath=False)
+def edge_term(h: float, ta: float, tb: float) -> float:
+    """Owen's T part of an edge: ``D = T(h, tb/h) - T(h, ta/h)`` for ``h >= 0``, ``ta <= tb``.
+
+    The standard-normal mass of the triangle (origin, a, b), with ``h`` the distance of the edge
+    line from the origin and ``ta, tb`` the coordinates of the end points along the edge
+    direction, is ``[atan2(tb, h) - atan2(ta, h)] / (2 pi) - D``.
+
+    Since ``D = 1/(2 pi) int_ta^tb h exp(-(h^2 + t^2)/2) / (h^2 + t^2) dt <= exp(-d^2/2) / 2`` with
+    ``d`` the distance from the origin to the edge segment, edges with ``d^2 >= 82`` (``D < 1e-18``)
+    are returned as 0 without evaluation.
+    """
+    tmin = ta if ta > 0.0 else (-tb if tb < 0.0 else 0.0)
+    if h * h + tmin * tmin >= D2_CUT:
+        return 0.0
+    if ta >= 0.0:
+        return _edge_same_sign(h, ta, tb)
+    if tb <= 0.0:
+        return _edge_same_sign(h, -tb, -ta)
+    if tb > h and -ta > h:
+        qh = q_tail(h)
+        qa = q_tail(-ta)
+        qb = q_tail(tb)
+        ca, cb = owens_t_core_pair(h, -ta, tb)
+        return qh + 0.5 * (qa + qb) - qh * (qa + qb) - ca - cb
+    return edge_f(h, tb) + edge_f(h, -ta)
+
+
+@nb.njit(cache=True, fastmath=False)
+def _owens_t_loop(h: np.ndarray, a: np.ndarray, out: np.ndarray) -> None:
+    for i in range(h.size):
+        out[i] = owens_t_scalar(h[i], a[i])
+
+
+def owens_t(h: np.ndarray | float, a: np.ndarray | float) -> np.ndarray:
+    """Owen's T function, vectorised (the numba implementation used by the kernels).
+
+    Parameters
+    ----------
+    h, a : array_like, broadcastable, any real values (``a = +-inf`` allowed)
+
+    Returns
+    -------
+    ndarray of the broadcast shape, float64. Absolute error <= 2e-16 (measured against
+    scipy.special.owens_t on a dense grid); relative error <= 1e-9 where ``T > 1e-12`` and
+    <= 1e-8 where ``T > 1e-15`` (values below ~1e-20 may be returned as 0).
+    """
+    hb, ab = np.broadcast_arrays(np.asarray(h, dtype=np.float64), np.asarray(a, dtype=np.float64))
+    hf = np.ascontiguousarray(hb).ravel()
+    af = np.ascontiguousarray(ab).ravel()
+    out = np.empty(hf.size)
+    _owens_t_loop(hf, af, out)
+    return out.reshape(hb.shape)

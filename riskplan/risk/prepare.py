@@ -1,0 +1,123 @@
+"""Turn broadcastable per-vehicle arguments into the struct-of-arrays tables of the pair kernel."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from statistics import NormalDist
+
+import numba as nb
+import numpy as np
+
+from . import validate as V
+
+
+@dataclass
+class SideTable:
+    """One side (ego or obstacle) of the batch, flattened over its own batch shape ``shape``.
+
+    ``xy (n, 2)`` [m], ``cov (n, 3)`` = (s11, s12, s22) [m^2], ``vx, vy (n, K)`` footprint vertices
+    rotated into world orientation, relative to the reference point [m], ``rad (n,)`` the largest
+    vertex distance from the reference point [m].
+    """
+
+    shape: tuple[int, ...]
+    xy: np.ndarray
+    cov: np.ndarray
+    vx: np.ndarray
+    vy: np.ndarray
+    rad: np.ndarray
+
+
+@nb.njit(cache=True, fastmath=False)
+def _rotate_into(heading: np.ndarray, px: np.ndarray, py: np.ndarray, vx: np.ndarray, vy: np.ndarray) -> None:
+    """``(vx, vy)[i, k] = R(heading[i]) (px[k], py[k])``."""
+    for i in range(heading.shape[0]):
+        c = math.cos(heading[i])
+        s = math.sin(heading[i])
+        for j in range(px.shape[0]):
+            vx[i, j] = c * px[j] - s * py[j]
+            vy[i, j] = s * px[j] + c * py[j]
+
+
+def side_table(prefix: str, xy: object, heading: object, cov: object, polygon: object,
+               polygon_name: str, validate: bool, polygon_checked: bool = False) -> SideTable:
+    """Validate (optionally) and flatten one vehicle's arguments. ``polygon`` is (..., K, 2).
+
+    ``polygon_checked=True`` skips the polygon check (footprints built from validated sizes).
+    """
+    xy_a = V.as_array(xy, f"{prefix}_xy", (2,))
+    hd_a = V.as_array(heading, f"{prefix}_heading")
+    cov_a = V.as_array(cov, f"{prefix}_cov", (2, 2))
+    poly = np.asarray(polygon, dtype=np.float64)
+    if validate:
+        V.check_finite(xy_a, f"{prefix}_xy")
+        V.check_finite(hd_a, f"{prefix}_heading")
+        V.check_covariance(cov_a, f"{prefix}_cov")
+        if not polygon_checked:
+            poly = V.check_polygon(poly, polygon_name)
+    shape = V.broadcast_batch({
+        f"{prefix}_xy": xy_a.shape[:-1],
+        f"{prefix}_heading": hd_a.shape,
+        f"{prefix}_cov": cov_a.shape[:-2],
+        polygon_name: poly.shape[:-2],
+    })
+    n = int(np.prod(shape))
+    k = poly.shape[-2]
+    px = poly[..., 0]
+    py = poly[..., 1]
+    if poly.ndim == 2:
+        # one footprint for all entries: rotate in a single compiled pass (no temporaries)
+        hd_flat = np.require(np.broadcast_to(hd_a, shape).reshape(n), np.float64, ["C", "W"])
+        vx = np.empty((n, k))
+        vy = np.empty((n, k))
+        _rotate_into(hd_flat, np.ascontiguousarray(px), np.ascontiguousarray(py), vx, vy)
+    else:
+        c = np.cos(hd_a)[..., None]
+        s = np.sin(hd_a)[..., None]
+        vx = np.broadcast_to(c * px - s * py, shape + (k,)).reshape(n, k)
+        vy = np.broadcast_to(s * px + c * py, shape + (k,)).reshape(n, k)
+    rad = np.broadcast_to(np.sqrt(np.max(px * px + py * py, axis=-1)), shape).reshape(n)
+    cov3 = np.stack([cov_a[..., 0, 0], 0.5 * (cov_a[..., 0, 1] + cov_a[..., 1, 0]), cov_a[..., 1, 1]], -1)
+
+    def table(a: np.ndarray) -> np.ndarray:
+        # C-contiguous and writeable (read-only broadcast views would compile a second kernel)
+        return np.require(a, np.float64, ["C", "W"])
+
+    return SideTable(
+        shape=shape,
+        xy=table(np.broadcast_to(xy_a, shape + (2,)).reshape(n, 2)),
+        cov=table(np.broadcast_to(cov3, shape + (3,)).reshape(n, 3)),
+        vx=table(vx),
+        vy=table(vy),
+        rad=table(rad),
+    )
+
+
+def pair_layout(ego: SideTable, obs: SideTable) -> tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]:
+    """Broadcast batch shape and per-axis table strides (0 on broadcast axes) of the two sides."""
+    try:
+        shape = np.broadcast_shapes(ego.shape, obs.shape)
+    except ValueError:
+        raise ValueError(
+            f"obs_*: obstacle batch shape {obs.shape} does not broadcast with the ego batch shape {ego.shape}"
+        ) from None
+    nd = len(shape)
+
+    def strides(s: tuple[int, ...]) -> np.ndarray:
+        s = (1,) * (nd - len(s)) + tuple(s)
+        st = np.zeros(nd, dtype=np.int64)
+        step = 1
+        for ax in range(nd - 1, -1, -1):
+            st[ax] = step if s[ax] > 1 else 0
+            step *= s[ax]
+        return st
+
+    return shape, np.asarray(shape, dtype=np.int64), strides(ego.shape), strides(obs.shape)
+
+
+def prune_sigmas(prune_tol: float) -> float:
+    """Threshold ``x`` in standard deviations with ``Phi(-x) <= prune_tol`` (slightly conservative)."""
+    if not 0.0 < prune_tol < 0.5:
+        raise ValueError(f"prune_tol: must lie in (0, 0.5), got {prune_tol}")
+    return -NormalDist().inv_cdf(prune_tol) * (1.0 + 1e-9)
