@@ -21,8 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from riskplan.planning.acados_support import quiet_c_stdout
+from riskplan.planning.cost import cost_terms
 from riskplan.planning.fallback import braking_trajectory
-from riskplan.planning.refine import _combined_expr, _finish
+from riskplan.planning.refine import ELLIPSE_MAX, _combined_expr, _finish
 from riskplan.planning.registry import register
 from riskplan.planning.risk_eval import trajectory_risk
 from riskplan.types import Observation, PlanResult, Trajectory
@@ -49,6 +50,7 @@ class MpcOnlyConfig:
     sqp_iterations : acados SQP iterations per round
     fd_step : finite-difference step of the risk gradient [m]
     ego_sigma : ego position standard deviation in the risk [m]
+    slack_weight : L1/L2 weight of the combined-acceleration slack
     """
 
     horizon_steps: int = 30
@@ -63,9 +65,10 @@ class MpcOnlyConfig:
     alpha: float = 5.0
     d_min: float = 0.5
     outer_iterations: int = 3
-    sqp_iterations: int = 5
+    sqp_iterations: int = 10
     fd_step: float = 0.05
     ego_sigma: float = 0.1
+    slack_weight: float = 1e7
 
 
 class MpcOnlyPlanner:
@@ -123,21 +126,22 @@ class MpcOnlyPlanner:
         ocp.constraints.lbu = np.array([-params.a_max, -params.v_delta_max])
         ocp.constraints.ubu = np.array([params.a_max, params.v_delta_max])
         ocp.constraints.lh = np.array([-1.0])
-        ocp.constraints.uh = np.array([1.0])
+        ocp.constraints.uh = np.array([ELLIPSE_MAX])
         ocp.constraints.idxsh = np.array([0])
-        ocp.cost.zl = ocp.cost.zu = ocp.cost.Zl = ocp.cost.Zu = np.array([1e3])
+        ocp.cost.zl = ocp.cost.zu = ocp.cost.Zl = ocp.cost.Zu = np.array([config.slack_weight])
         opts = ocp.solver_options
         opts.tf = n * config.dt
         opts.integrator_type = "ERK"
         opts.sim_method_num_stages = 4
         opts.sim_method_num_steps = 1
         opts.qp_solver = "PARTIAL_CONDENSING_HPIPM"
-        opts.hessian_approx = "GAUSS_NEWTON"
+        opts.hessian_approx = "EXACT"  # see RefineConfig.hessian
+        opts.regularize_method = "PROJECT"
         opts.nlp_solver_type = "SQP"
         opts.nlp_solver_max_iter = config.sqp_iterations
         opts.print_level = 0
         with contextlib.redirect_stdout(io.StringIO()):
-            self._solver = build_ocp_solver(ocp, repr((config, params, "mpc-only-v1")))
+            self._solver = build_ocp_solver(ocp, repr((config, params, ELLIPSE_MAX, "mpc-only-v2")))
 
     def reset(self, scenario) -> None:
         pass
@@ -182,11 +186,10 @@ class MpcOnlyPlanner:
         s.set(0, "ubx", ego)
         solve_time = 0.0
         risk_time = 0.0
-        status = 0
-        p_now = 0.0
+        iterates = []
         for _ in range(cfg.outer_iterations):
             tr = time.perf_counter()
-            risk, p_now = self._risk_params(states, obs.predictions)
+            risk, _ = self._risk_params(states, obs.predictions)
             risk_time += time.perf_counter() - tr
             par = self._stage_params(states, obs.road)
             par[:, 6] = risk[:, 0]
@@ -202,16 +205,30 @@ class MpcOnlyPlanner:
                 status = s.solve()
             solve_time += time.perf_counter() - tq
             controls = np.array([s.get(k, "u") for k in range(n)])
-            states = rollout(ego, controls, obs.dt, self.params)
-        res = _finish(ego, controls, obs.dt, self.params, status in (0, 2), f"acados status {status}",
-                      solve_time, 0)
-        timings = {"risk": risk_time, "refinement": solve_time, "total": time.perf_counter() - t0}
-        counts = {"candidates": 1}
-        if not res.success:
+            res = _finish(ego, controls, obs.dt, self.params, status in (0, 2), f"acados status {status}",
+                          0.0, 0)
+            states = res.states
+            if res.success:
+                iterates.append(res)
+        timings = {"risk": risk_time, "refinement": solve_time}
+        counts = {"candidates": len(iterates)}
+        if not iterates:
+            timings["total"] = time.perf_counter() - t0
             traj = braking_trajectory(ego, obs.road, obs.dt, n, params=self.params)
             return PlanResult(traj, f"fallback: {res.status}", True, timings, counts)
-        return PlanResult(Trajectory(res.states, res.controls, obs.dt), f"ok (P = {p_now:.2e})", False,
-                          timings, counts)
+        # without a trust region the convexified risk can oscillate between iterates: return the
+        # iterate with the lowest true cost (exact risk, the paper's cost table)
+        cand = np.stack([r.states for r in iterates])
+        tr = time.perf_counter()
+        p_traj, _ = trajectory_risk(cand, obs.predictions, cfg.ego_sigma, self.params)
+        risk_time += time.perf_counter() - tr
+        total = cost_terms(cand, obs.dt, obs.road, p_traj)["total"]
+        best = int(np.argmin(total))
+        timings["risk"] = risk_time
+        timings["total"] = time.perf_counter() - t0
+        chosen = iterates[best]
+        return PlanResult(Trajectory(chosen.states, chosen.controls, obs.dt), f"ok (P = {p_traj[best]:.2e})",
+                          False, timings, counts)
 
 
 register("mpc-only", lambda: MpcOnlyPlanner())

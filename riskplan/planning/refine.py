@@ -95,6 +95,11 @@ class RefineResult:
     info: dict = field(default_factory=dict)
 
 
+ELLIPSE_MAX = 0.998
+"""Upper bound of the softened acceleration ellipse in the OCPs: a little inside 1 so that the
+small slack an L1 penalty still allows never exceeds the exact limit checked afterwards."""
+
+
 def controls_from_states(states: np.ndarray, dt: float) -> np.ndarray:
     """Finite-difference controls (..., N, 2) [a, v_delta] of a state sequence (..., N + 1, 5)."""
     return np.stack([np.diff(states[..., 2], axis=-1), np.diff(states[..., 3], axis=-1)], -1) / dt
@@ -167,7 +172,7 @@ class AcadosRefiner:
         ocp.constraints.ubu = np.array([params.a_max, params.v_delta_max])
         # lower bound -1 (never active): a bound at the ellipse's minimum 0 made HPIPM return NaN
         ocp.constraints.lh = np.array([-1.0])
-        ocp.constraints.uh = np.array([1.0])
+        ocp.constraints.uh = np.array([ELLIPSE_MAX])
         ocp.constraints.idxsh = np.array([0])
         w = config.slack_weight
         ocp.cost.zl = ocp.cost.zu = np.array([w])
@@ -190,7 +195,7 @@ class AcadosRefiner:
         opts.print_level = 0
         opts.globalization = config.globalization
         opts.levenberg_marquardt = config.levenberg_marquardt
-        key = repr((config, params, "v1"))
+        key = repr((config, params, ELLIPSE_MAX, "v1"))
         with contextlib.redirect_stdout(io.StringIO()):
             self._solver = build_ocp_solver(ocp, key)
         from riskplan.planning.acados_support import StageIO
@@ -284,7 +289,7 @@ class CasadiRefiner:
                 eq += [True] * 5
                 g.append(_combined_expr(xs[k], us[k], p) - ss[k])
                 lbg.append(-1.0)
-                ubg.append(1.0)
+                ubg.append(ELLIPSE_MAX)
                 eq.append(False)
             else:
                 cost += config.terminal_factor * ca.mtimes([e.T, q, e])
