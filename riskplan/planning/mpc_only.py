@@ -27,7 +27,6 @@ from riskplan.planning.refine import ELLIPSE_MAX, _combined_expr, _finish
 from riskplan.planning.registry import register
 from riskplan.planning.risk_eval import trajectory_risk
 from riskplan.types import Observation, PlanResult, Trajectory
-from riskplan.vehicle.model import rollout
 from riskplan.vehicle.params import BMW_320I, VehicleParams
 
 N_PARAM = 11  # px, py, th_ref, v_ref, b_left, b_right, r0, jx, jy, x_lin, y_lin
