@@ -128,6 +128,53 @@ def _goal(planning_problem) -> Goal:
     return Goal(t_min, t_max, center, vel[0] if vel else None, ori[0] if ori else None)
 
 
+def _adjacency_loops(net) -> bool:
+    """True if walking left/right neighbours (as the checker's lane sections do) can cycle."""
+    for start in net.lanelets:
+        for first in (True, False):
+            seen = set()
+            cur, direction = start, first
+            while True:
+                key = (cur.lanelet_id, direction)
+                if key in seen:
+                    return True
+                seen.add(key)
+                nxt = cur.adj_right if direction else cur.adj_left
+                if nxt is None:
+                    break
+                same = cur.adj_right_same_direction if direction else cur.adj_left_same_direction
+                direction = direction == same
+                cur = net.find_lanelet_by_id(nxt)
+                if cur is None:
+                    break
+    return False
+
+
+def _contour_rectangles(net, width: float = 1e-5):
+    """Thin oriented rectangles on every contour segment of the lanelet union (the construction
+    of the checker's ``obb_rectangles`` method), as a pycrcc ShapeGroup."""
+    import commonroad_dc.pycrcc as pycrcc
+    import shapely
+    from shapely.ops import unary_union
+
+    union = unary_union([shapely.make_valid(ll.polygon.shapely_object).buffer(1e-3) for ll in net.lanelets])
+    group = pycrcc.ShapeGroup()
+    polys = getattr(union, "geoms", [union])
+    for poly in polys:
+        if poly.geom_type != "Polygon":
+            continue
+        for ring in [poly.exterior, *poly.interiors]:
+            xy = np.asarray(ring.coords)
+            for a, b in zip(xy[:-1], xy[1:], strict=True):
+                length = float(np.linalg.norm(b - a))
+                if length < 1e-9:
+                    continue
+                c = 0.5 * (a + b)
+                ang = float(np.arctan2(b[1] - a[1], b[0] - a[0]))
+                group.add_shape(pycrcc.RectOBB(0.5 * length, 0.5 * width, ang, float(c[0]), float(c[1])))
+    return group
+
+
 class CommonRoadJudge:
     """Judge hooks backed by the drivability checker and the planning problem's goal."""
 
@@ -139,7 +186,14 @@ class CommonRoadJudge:
 
         self.cr_scenario = cr_scenario  # kept for drawing (draw_map)
         self._cc = create_collision_checker(cr_scenario)
-        _, self._boundary = create_road_boundary_obstacle(cr_scenario, method="obb_rectangles")
+        self.boundary_note = ""
+        if _adjacency_loops(cr_scenario.lanelet_network):
+            # the checker's lane-section walk never ends on cyclic adjacencies (e.g.
+            # ZAM_Tutorial-1_2_T-1): build the same contour rectangles from a shapely union
+            self._boundary = _contour_rectangles(cr_scenario.lanelet_network)
+            self.boundary_note = "road boundary built from the lanelet union (cyclic lanelet adjacency)"
+        else:
+            _, self._boundary = create_road_boundary_obstacle(cr_scenario, method="obb_rectangles")
         self._goal = planning_problem.goal
         self._params = params
         self._slices: dict[int, object] = {}
@@ -237,6 +291,8 @@ def load_scenario(path: str, params: VehicleParams = BMW_320I, config: RoadConfi
     ego = np.array([init_vals[0] - b * math.cos(th), init_vals[1] - b * math.sin(th),
                     init_vals[2], init_vals[3], th])
     judge = CommonRoadJudge(cr_scenario, pp, params)
+    if judge.boundary_note:
+        notes.append(judge.boundary_note)
     return Scenario(str(cr_scenario.scenario_id), path, dt, ego, goal, road, obstacles, judge, max_steps,
                     tuple(notes))
 
