@@ -58,6 +58,15 @@ class FrenetixConfig:
     collision_chunk : ranked candidates collision-checked per vectorised batch (implementation detail)
     fallback_decel : deceleration of the braking fallback when no candidate is kinematically feasible
         [m/s^2] (project's braking_trajectory default)
+    desired_velocity : target of the velocity-offset cost: "goal-timing" = Frenetix's velocity planner
+        (cr_scenario_handler: distance along the path to the goal centre over the time left to the middle
+        of the goal's time interval, clipped to the current velocity +- velocity_clip and to [0, 50];
+        at or past the goal centre, or without a position goal, the mean goal velocity or the current
+        one); "reference" = the road's reference velocity ``RoadModel.velocity_at`` (what our planners use)
+    velocity_clip : clip of the goal-timing desired velocity around the current velocity [m/s] (5)
+    collision_check_max_speed : only obstacles at most this fast now [m/s] are in the hard collision check of
+        the ranked candidates; faster ones are left to the prediction cost (Frenetix's
+        ``collision_check_prediction`` skips obstacles faster than 2 m/s); ``inf`` checks every obstacle
     costs : FrenetixCosts
     """
 
@@ -77,6 +86,9 @@ class FrenetixConfig:
     replan_every: int = 3
     collision_chunk: int = 32
     fallback_decel: float = 8.0
+    desired_velocity: str = "goal-timing"
+    velocity_clip: float = 5.0
+    collision_check_max_speed: float = 2.0
     costs: FrenetixCosts = field(default_factory=FrenetixCosts)
 
     def __post_init__(self) -> None:
@@ -84,6 +96,9 @@ class FrenetixConfig:
             raise ValueError("FrenetixConfig needs dt > 0, horizon > 0, 0 < t_min <= horizon and t_step > 0")
         if self.n_velocities < 1 or self.n_offsets < 1 or self.replan_every < 1 or self.collision_chunk < 1:
             raise ValueError("FrenetixConfig n_velocities, n_offsets, replan_every, collision_chunk must be >= 1")
+        if self.desired_velocity not in ("goal-timing", "reference"):
+            raise ValueError(f"FrenetixConfig.desired_velocity must be 'goal-timing' or 'reference', "
+                             f"got {self.desired_velocity!r}")
         if not self.d_min <= self.d_max:
             raise ValueError(f"FrenetixConfig needs d_min <= d_max, got {self.d_min}, {self.d_max}")
 

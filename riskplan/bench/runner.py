@@ -1,0 +1,215 @@
+"""``riskplan bench``: plan the jobs, skip the finished ones, run the rest on a pool, append rows."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import socket
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+from riskplan.bench.execute import failure_row, run_job
+from riskplan.bench.jobs import discover_scenarios, make_jobs
+from riskplan.bench.pool import TaskKilled, make_pool
+from riskplan.bench.table import HARNESS_OUTCOMES, ResultsTable
+
+FAILURES = ("invalid", "error", "timeout")
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """A benchmark run (the resolved form is written to ``DIR/config.json``).
+
+    Attributes
+    ----------
+    scenarios : folder of CommonRoad XML files
+    out : results folder (results.csv, config.json)
+    planners : planner names
+    list_file : optional file naming the scenario files to use
+    predictor : predictor name
+    workers : local worker processes (0 = in this process; None = one per CPU)
+    ray_address : run on Ray instead (``local`` starts a local Ray; else ray.init(address=...))
+    replan_every : replanning period for every planner [steps]; None = each planner's own
+        ``replan_every`` attribute (Frenetix: 3), else 1
+    timeout_s : per-job wall-clock limit [s]
+    limit : use only the first ``limit`` scenario files
+    check_feasibility : drivability-checker feasibility of every driven trajectory
+    horizon_steps : prediction horizon [steps] (30 = 3 s)
+    retry_errors : run again the jobs whose rows say error or timeout (their old rows are dropped)
+    kill_grace_s : a job still running this long past ``timeout_s`` (native code ignoring the limit) is
+        killed with its worker process [s]
+    progress : show a tqdm progress bar on stderr
+    """
+
+    scenarios: str
+    out: str
+    planners: tuple[str, ...]
+    list_file: str | None = None
+    predictor: str = "ground-truth"
+    workers: int | None = None
+    ray_address: str | None = None
+    replan_every: int | None = None
+    timeout_s: float = 600.0
+    limit: int | None = None
+    check_feasibility: bool = True
+    horizon_steps: int = 30
+    retry_errors: bool = False
+    kill_grace_s: float = 30.0
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.planners:
+            raise ValueError("no planners given")
+        if self.replan_every is not None and self.replan_every < 1:
+            raise ValueError(f"replan_every must be >= 1, got {self.replan_every}")
+        if self.timeout_s < 0:
+            raise ValueError(f"timeout must be >= 0 s, got {self.timeout_s}")
+
+
+@dataclass
+class BenchSummary:
+    """What a run did: job counts, outcomes of the jobs it ran, wall time and throughput."""
+
+    total: int
+    skipped: int
+    ran: int = 0
+    failures: int = 0
+    outcomes: Counter = field(default_factory=Counter)
+    wall_s: float = 0.0
+    table: str = ""
+
+    @property
+    def jobs_per_hour(self) -> float:
+        return 3600.0 * self.ran / self.wall_s if self.wall_s > 0 else float("nan")
+
+
+def _config_dict(obj) -> object:
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _config_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (int, float, str, bool)) or obj is None:
+        return obj
+    if isinstance(obj, (list, tuple)):
+        return [_config_dict(v) for v in obj]
+    if isinstance(obj, dict):
+        return {str(k): _config_dict(v) for k, v in obj.items()}
+    return repr(obj)
+
+
+def resolve_planner(name: str, config: BenchConfig) -> dict:
+    """The planner's resolved settings: replanning period, configuration and its hash.
+
+    Builds the planner once here to read its ``replan_every`` and ``config``; a planner that cannot
+    be built here still gets jobs (each becomes an error row with the reason).
+    """
+    from riskplan.planning import build_planner
+
+    note = ""
+    try:
+        planner = build_planner(name)
+    except Exception as exc:
+        planner, note = None, f"could not be built: {type(exc).__name__}: {exc}"
+    own = getattr(planner, "replan_every", None)
+    replan = config.replan_every or (int(own) if own else 1)
+    resolved = {"planner": name, "replan_every": replan, "planner_default_replan_every": own,
+                "planner_config": _config_dict(getattr(planner, "config", None)), "predictor": config.predictor,
+                "horizon_steps": config.horizon_steps, "check_feasibility": config.check_feasibility}
+    digest = hashlib.sha256(json.dumps(resolved, sort_keys=True).encode()).hexdigest()[:12]
+    resolved["config_hash"] = digest
+    if note:
+        resolved["note"] = note
+    return resolved
+
+
+def _write_config(out: Path, entry: dict) -> None:
+    path = out / "config.json"
+    doc = {"runs": []}
+    if path.is_file():
+        try:
+            doc = json.loads(path.read_text())
+            doc.setdefault("runs", [])
+        except (json.JSONDecodeError, AttributeError):
+            path.replace(out / "config.json.bad")
+            doc = {"runs": []}
+    doc["runs"].append(entry)
+    tmp = out / "config.json.tmp"
+    tmp.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+def run_bench(config: BenchConfig) -> BenchSummary:
+    """Run the jobs of ``config`` that the results table does not have yet.
+
+    Raises
+    ------
+    ValueError for bad input (missing folder or list, unknown planner or predictor).
+    """
+    from riskplan import __version__
+    from riskplan.planning import planner_names
+    from riskplan.scenario.prediction import build_predictor
+
+    build_predictor(config.predictor)  # unknown name: ValueError before anything runs
+    known = planner_names()
+    unknown = [p for p in config.planners if p not in known]
+    if unknown:
+        raise ValueError(f"unknown planner {', '.join(map(repr, unknown))}; choose from {', '.join(known)}")
+    files = discover_scenarios(config.scenarios, config.list_file, config.limit)
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = ResultsTable(out)
+    table.repair()
+
+    resolved = {p: resolve_planner(p, config) for p in dict.fromkeys(config.planners)}
+    jobs = make_jobs(files, list(resolved), {p: r["replan_every"] for p, r in resolved.items()}, config.predictor,
+                     config.timeout_s, config.check_feasibility, config.horizon_steps,
+                     {p: r["config_hash"] for p, r in resolved.items()})
+    keys = {j.key for j in jobs}
+    if config.retry_errors:
+        stale = {k for k, row in table.finished().items() if k in keys and row["outcome"] in HARNESS_OUTCOMES}
+        table.drop(stale)
+    finished = table.finished()
+    todo = [j for j in jobs if j.key not in finished]
+    summary = BenchSummary(total=len(jobs), skipped=len(jobs) - len(todo), table=str(table.path))
+
+    # backstop past the job's own limit, for native code that never returns to Python
+    kill_after = config.timeout_s + config.kill_grace_s if config.timeout_s else None
+    pool = make_pool(config.workers, config.ray_address, kill_after)
+    _write_config(out, {
+        "started_at": datetime.now(UTC).isoformat(timespec="seconds"), "version": __version__,
+        "host": socket.gethostname(), "python": sys.version.split()[0], "argv": sys.argv,
+        "bench": _config_dict(config), "backend": pool.name, "workers": pool.workers,
+        "scenario_files": len(files), "jobs": len(jobs), "jobs_to_run": len(todo), "planners": resolved})
+
+    bar = None
+    if config.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), initial=summary.skipped, unit="job", desc="bench", dynamic_ncols=True,
+                   file=sys.stderr)
+    t0 = time.perf_counter()
+    try:
+        for job, row, exc in pool.imap_unordered(run_job, todo):
+            if isinstance(exc, TaskKilled):
+                row = failure_row(job, "timeout", f"job exceeded its {config.timeout_s:g} s limit inside native "
+                                                  f"code; {exc}")
+            elif exc is not None:
+                first = (str(exc).splitlines() or [""])[0]
+                row = failure_row(job, "error", f"worker failed: {type(exc).__name__}: {first}")
+            table.append(row)
+            summary.ran += 1
+            summary.outcomes[row["outcome"]] += 1
+            summary.failures += row["outcome"] in FAILURES
+            if bar is not None:
+                bar.set_postfix(failures=summary.failures, last=row["outcome"], refresh=False)
+                bar.update(1)
+    finally:
+        summary.wall_s = time.perf_counter() - t0
+        pool.close()
+        if bar is not None:
+            bar.close()
+    return summary

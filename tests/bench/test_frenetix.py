@@ -1,0 +1,91 @@
+"""The Frenetix baseline on the ``frenetix`` C++ core: sampling, geometry, plans at the ego state."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("frenetix")
+
+from riskplan.geometry import rectangle_vertices  # noqa: E402
+from riskplan.planning import build_planner, planner_names  # noqa: E402
+from riskplan.planning.frenetix_config import FrenetixConfig  # noqa: E402
+from riskplan.planning.frenetix_planner import boxes_overlap, sampling_matrix  # noqa: E402
+from riskplan.scenario import load_scenario  # noqa: E402
+from riskplan.scenario.prediction import build_predictor  # noqa: E402
+from riskplan.sim import SimConfig, simulate  # noqa: E402
+from riskplan.types import Observation  # noqa: E402
+from riskplan.vehicle import BMW_320I  # noqa: E402
+from riskplan.vehicle.limits import check_limits  # noqa: E402
+
+
+def test_default_sampling_is_800_candidates():
+    cfg = FrenetixConfig()
+    assert cfg.end_times() == pytest.approx([1.1, 1.4, 1.7, 2.0, 2.3, 2.6, 2.9, 3.0])
+    m = sampling_matrix(cfg, BMW_320I, np.array([10.0, 8.0, 0.0]), np.array([0.37, 0.0, 0.0]), 8.0)
+    assert m.shape == (800, 13)
+    assert len(np.unique(m[:, 1])) == 8 and len(np.unique(m[:, 5])) == 10 and len(np.unique(m[:, 10])) == 10
+    assert np.all(m[:, 2] == 10.0) and np.all(m[:, 7] == 0.37) and np.all(m[:, [0, 6, 11, 12]] == 0.0)
+    assert m[:, 10].min() == -3.0 and m[:, 10].max() == 3.0 and 0.37 in m[:, 10]
+
+
+def test_boxes_overlap_matches_shapely():
+    import shapely
+
+    rng = np.random.default_rng(3)
+    n = 400
+    ca, cb = rng.uniform(-4, 4, (n, 2)), rng.uniform(-4, 4, (n, 2))
+    ha, hb = rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi, np.pi, n)
+    sa, sb = rng.uniform(0.5, 5, (n, 2)), rng.uniform(0.5, 5, (n, 2))
+    ours = boxes_overlap(ca, ha, sa, cb, hb, sb)
+    pa = shapely.polygons(rectangle_vertices(ca, ha, sa))
+    pb = shapely.polygons(rectangle_vertices(cb, hb, sb))
+    assert np.array_equal(ours, shapely.intersects(pa, pb))
+
+
+def test_registered_and_replans_every_third_step():
+    assert "frenetix" in planner_names()
+    assert build_planner("frenetix").replan_every == 3
+
+
+def test_plan_starts_at_the_ego_state_and_is_executable(smoke_files):
+    sc = load_scenario(next(f for f in smoke_files if f.name == "DEU_IV21-3_1_T-1.xml"))
+    planner = build_planner("frenetix")
+    planner.reset(sc)
+    pred = build_predictor("ground-truth").predict(sc.obstacles, 0, 30, sc.dt)
+    result = planner.plan(Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt))
+    traj = result.trajectory
+    assert traj.states.shape == (31, 5) and traj.controls.shape == (30, 2)
+    assert np.array_equal(traj.states[0], sc.ego_initial)
+    assert result.status == "ok" and not result.fallback
+    assert result.counts["candidates"] == 800 and 0 < result.counts["feasible"] <= 800
+    assert check_limits(traj.states, traj.controls).ok
+    # controls are the finite differences of the states
+    assert np.allclose(np.diff(traj.states[:, 2]) / sc.dt, traj.controls[:, 0])
+    # the next cycle starts with the acceleration the replayed plan drives with
+    assert planner._initial_acceleration(1) == traj.controls[1, 0]
+
+
+def test_closed_loop_on_a_smoke_scenario(smoke_files):
+    sc = load_scenario(next(f for f in smoke_files if f.name == "DEU_IV21-3_1_T-1.xml"))
+    res = simulate(sc, build_planner("frenetix"), build_predictor("ground-truth"),
+                   SimConfig(replan_every=3, check_feasibility=False))
+    assert res.outcome != "invalid", res.detail
+    assert len(res.plan_times) >= res.steps // 3
+    assert all(np.array_equal(p[0], res.states[k]) for p, k in zip(res.plans, res.plan_steps, strict=True))
+
+
+def test_hard_collision_check_leaves_fast_obstacles_to_the_prediction_cost():
+    from riskplan.planning.frenetix_planner import FrenetixPlanner
+    from riskplan.types import Predictions
+
+    k = 31
+    t = np.arange(k) * 0.1
+    xy = np.zeros((3, k, 2))
+    xy[1, :, 0] = 1.5 * t  # 1.5 m/s: checked
+    xy[2, :, 0] = 8.0 * t  # 8 m/s: left to the prediction cost
+    pred = Predictions(np.arange(3), xy, np.zeros((3, k)), np.broadcast_to(0.1 * np.eye(2), (3, k, 2, 2)),
+                       np.full((3, 2), [4.5, 1.8]), np.ones((3, k), bool))
+    assert FrenetixPlanner()._checked_obstacles(pred).tolist() == [True, True, False]
+    everything = FrenetixPlanner(FrenetixConfig(collision_check_max_speed=float("inf")))
+    assert everything._checked_obstacles(pred).all()

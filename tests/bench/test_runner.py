@@ -1,0 +1,218 @@
+"""The benchmark runner: resume, broken scenario files, crashing planners, timeouts, the CLI."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import shutil
+import time
+
+import pytest
+
+from riskplan.bench import BenchConfig, ResultsTable, run_bench
+from riskplan.bench.table import COLUMNS
+from riskplan.cli import main
+from riskplan.planning.registry import register
+
+FAST = "DEU_IV21-3_1_T-1.xml"  # a short smoke scenario (35 steps)
+OTHER = "BEL_Antwerp-30_1_T-1.xml"
+
+
+class _CrashOnPlan:
+    name = "test-crash-plan"
+
+    def reset(self, scenario):
+        pass
+
+    def plan(self, obs):
+        raise RuntimeError("boom in plan")
+
+
+class _Sleeper:
+    name = "test-sleep"
+
+    def reset(self, scenario):
+        pass
+
+    def plan(self, obs):
+        time.sleep(30)
+
+
+class _Dies:
+    """Kills its worker process, as a crash in native code would."""
+
+    name = "test-die"
+
+    def reset(self, scenario):
+        pass
+
+    def plan(self, obs):
+        import os
+
+        os._exit(3)
+
+
+class _Deaf:
+    """Sleeps deaf to SIGALRM, like native code that never returns to Python."""
+
+    name = "test-deaf"
+
+    def reset(self, scenario):
+        pass
+
+    def plan(self, obs):
+        import signal
+
+        signal.signal(signal.SIGALRM, signal.SIG_IGN)
+        time.sleep(60)
+
+
+def _crash_on_build():
+    raise RuntimeError("boom in build")
+
+
+register("test-crash-plan", _CrashOnPlan)
+register("test-crash-build", _crash_on_build)
+register("test-sleep", _Sleeper)
+register("test-die", _Dies)
+register("test-deaf", _Deaf)
+
+
+@pytest.fixture
+def scen_dir(tmp_path, smoke_files):
+    d = tmp_path / "scen"
+    d.mkdir()
+    for f in smoke_files:
+        if f.name in (FAST, OTHER):
+            shutil.copy(f, d / f.name)
+    return d
+
+
+def _rows(out):
+    with open(out / "results.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_broken_file_and_crashing_planners_become_rows_and_the_batch_goes_on(tmp_path, scen_dir):
+    (scen_dir / "AAA_Broken-1_1_T-1.xml").write_text("<commonRoad><this is not xml")
+    out = tmp_path / "out"
+    cfg = BenchConfig(scenarios=str(scen_dir), out=str(out), planners=("test-crash-plan", "test-crash-build"),
+                      workers=1, progress=False, list_file=None)
+    summary = run_bench(cfg)
+    assert summary.total == 6 and summary.ran == 6
+    rows = _rows(out)
+    assert len(rows) == 6 and list(rows[0]) == list(COLUMNS)
+    by = {(r["scenario"], r["planner"]): r for r in rows}
+    broken = by[("AAA_Broken-1_1_T-1", "test-crash-plan")]
+    assert broken["outcome"] == "invalid" and broken["detail"].startswith("scenario:")
+    crash = by[(FAST[:-4], "test-crash-plan")]
+    assert crash["outcome"] == "invalid" and "boom in plan" in crash["detail"]
+    build = by[(FAST[:-4], "test-crash-build")]
+    assert build["outcome"] == "error" and "boom in build" in build["detail"]
+    assert all(r["version"] and r["config_hash"] and r["wall_s"] for r in rows)
+    assert (out / "config.json").is_file()
+
+
+def test_resume_skips_finished_jobs_drops_a_partial_line_and_never_duplicates(tmp_path, scen_dir):
+    out = tmp_path / "out"
+    table = ResultsTable(out)
+    # a previous run finished (OTHER, follow) and was killed while writing the next row
+    table.append({"scenario": OTHER[:-4], "planner": "follow", "predictor": "ground-truth", "replan_every": 1,
+                  "outcome": "success", "detail": "pre-written", "steps": 3})
+    with open(table.path, "a") as fh:
+        fh.write(f"{FAST[:-4]},follow,ground-truth,1,succ")
+    cfg = BenchConfig(scenarios=str(scen_dir), out=str(out), planners=("follow", "test-crash-plan"), workers=0,
+                      progress=False)
+    first = run_bench(cfg)
+    assert first.total == 4 and first.skipped == 1 and first.ran == 3
+    rows = _rows(out)
+    keys = [(r["scenario"], r["planner"]) for r in rows]
+    assert len(keys) == len(set(keys)) == 4
+    assert next(r for r in rows if r["scenario"] == OTHER[:-4] and r["planner"] == "follow")["detail"] == "pre-written"
+    fast = next(r for r in rows if r["scenario"] == FAST[:-4] and r["planner"] == "follow")
+    assert fast["outcome"] in ("success", "collision", "time_limit") and int(fast["steps"]) > 0
+    again = run_bench(cfg)  # the same command again: nothing to do
+    assert again.ran == 0 and again.skipped == 4 and len(_rows(out)) == 4
+
+
+def test_a_dying_worker_process_becomes_an_error_row_and_the_pool_recovers(tmp_path, scen_dir):
+    out = tmp_path / "out"
+    cfg = BenchConfig(scenarios=str(scen_dir), out=str(out), planners=("test-die", "test-crash-plan"), workers=1,
+                      limit=1, progress=False)
+    summary = run_bench(cfg)
+    assert summary.ran == 2
+    by = {r["planner"]: r for r in _rows(out)}
+    assert by["test-die"]["outcome"] == "error" and "worker" in by["test-die"]["detail"]
+    assert by["test-crash-plan"]["outcome"] == "invalid"
+
+
+def test_a_job_past_its_timeout_becomes_a_timeout_row(tmp_path, scen_dir):
+    out = tmp_path / "out"
+    cfg = BenchConfig(scenarios=str(scen_dir), out=str(out), planners=("test-sleep",), workers=0, timeout_s=1.0,
+                      limit=1, progress=False)
+    run_bench(cfg)
+    (row,) = _rows(out)
+    assert row["outcome"] == "timeout" and "1 s" in row["detail"]
+    # --retry-errors runs it again and replaces its row instead of adding one
+    run_bench(dataclasses.replace(cfg, retry_errors=True))
+    assert len(_rows(out)) == 1
+
+
+def test_a_job_deaf_to_its_timeout_is_killed_with_its_worker(tmp_path, scen_dir):
+    out = tmp_path / "out"
+    cfg = BenchConfig(scenarios=str(scen_dir), out=str(out), planners=("test-deaf", "test-crash-plan"), workers=1,
+                      timeout_s=6.0, kill_grace_s=1.0, limit=1, progress=False)  # 6 s: room to load
+    run_bench(cfg)
+    by = {r["planner"]: r for r in _rows(out)}
+    assert by["test-deaf"]["outcome"] == "timeout" and "killed" in by["test-deaf"]["detail"]
+    assert by["test-crash-plan"]["outcome"] == "invalid"
+
+
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, scen_dir, capsys):
+    cases = [["--scenarios", str(tmp_path / "nope"), "--planners", "follow"],
+             ["--scenarios", str(scen_dir), "--planners", "no-such-planner"],
+             ["--scenarios", str(scen_dir), "--planners", "follow", "--predictor", "psychic"],
+             ["--scenarios", str(scen_dir), "--list", str(tmp_path / "missing.txt"), "--planners", "follow"]]
+    for extra in cases:
+        code = main(["bench", *extra, "--out", str(tmp_path / "o"), "--no-progress"])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and err.startswith("riskplan bench: error:"), err
+
+
+def test_cli_list_file_and_replan_default(tmp_path, scen_dir, capsys):
+    lst = tmp_path / "list.txt"
+    lst.write_text(f"# one scenario\n{FAST[:-4]}\n")
+    out = tmp_path / "out"
+    code = main(["bench", "--scenarios", str(scen_dir), "--list", str(lst), "--planners", "test-crash-plan,frenetix",
+                 "--workers", "0", "--out", str(out), "--no-progress", "--no-feasibility"])
+    assert code == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    assert "jobs/hour" in printed
+    rows = {r["planner"]: r for r in _rows(out)}
+    assert set(rows) == {"test-crash-plan", "frenetix"}
+    assert rows["frenetix"]["replan_every"] == "3" and rows["test-crash-plan"]["replan_every"] == "1"
+    assert rows["frenetix"]["outcome"] in ("success", "collision", "time_limit"), rows["frenetix"]["detail"]
+
+
+@pytest.mark.slow
+def test_killed_run_resumes_without_duplicates(tmp_path, scen_dir):
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "riskplan.cli", "bench", "--scenarios", str(scen_dir), "--planners",
+           "follow,frenetix", "--workers", "1", "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    table = out / "results.csv"
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and (not table.is_file() or len(table.read_text().splitlines()) < 2):
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the runner and its worker, mid-job
+    proc.wait()
+    done = len(_rows(out))
+    assert 1 <= done < 4
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600)
+    keys = [(r["scenario"], r["planner"]) for r in _rows(out)]
+    assert len(keys) == len(set(keys)) == 4
