@@ -88,6 +88,7 @@ class HybridConfig:
     refine_attempts : candidates tried in cost order before the braking fallback
     use_refinement : whether to refine at all (False gives the ``rbfn-only`` variant)
     torch_threads : threads of the network's inference (1: one planner per process/core)
+    model_path : MP-RBFN checkpoint (None: $RISKPLAN_MODEL, else the one shipped in the package)
     """
 
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
@@ -97,3 +98,4 @@ class HybridConfig:
     refine_attempts: int = 3
     use_refinement: bool = True
     torch_threads: int = 1
+    model_path: str | None = None

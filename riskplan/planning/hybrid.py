@@ -39,9 +39,12 @@ class HybridPlanner:
         self.params = params
         self.name = name or ("hybrid" if config.use_refinement else "rbfn-only")
         if model is None:
+            import os
+
             from riskplan.primitives import load_model
 
-            model = load_model()
+            # a checkpoint other than the shipped one: HybridConfig.model_path or $RISKPLAN_MODEL
+            model = load_model(config.model_path or os.environ.get("RISKPLAN_MODEL") or None)
         self.model = model
         import torch
 
