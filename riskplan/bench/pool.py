@@ -53,7 +53,11 @@ class SequentialPool:
 
 
 class ProcessPool:
-    """A local ``concurrent.futures`` process pool (fork), one task per job.
+    """A local ``concurrent.futures`` process pool, one task per job.
+
+    Workers are started with ``spawn`` by default: forked workers deadlocked in the route
+    planner's multi-threaded C++ (commonroad-clcs) whose thread pool does not survive a fork.
+    ``fork`` remains available (tests use it for planners registered only in the test process).
 
     A worker that dies (a crash in native code) breaks the pool: it is rebuilt and the tasks that
     were in flight run again one at a time; a task whose worker dies while it runs alone fails with
@@ -63,16 +67,17 @@ class ProcessPool:
 
     name = "process"
 
-    def __init__(self, workers: int, kill_after: float | None = None) -> None:
+    def __init__(self, workers: int, kill_after: float | None = None, start_method: str = "spawn") -> None:
         self.workers = max(int(workers), 1)
         self.kill_after = kill_after
+        self.start_method = start_method
         self._executor = None
 
     def _new(self):
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("fork"))
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context(self.start_method))
 
     def _kill_workers(self) -> None:
         for proc in list(getattr(self._executor, "_processes", {}).values()):
@@ -195,7 +200,7 @@ class RayPool:
 
 
 def make_pool(workers: int | None = None, ray_address: str | None = None,
-              kill_after: float | None = None) -> WorkerPool:
+              kill_after: float | None = None, start_method: str = "spawn") -> WorkerPool:
     """The backend for ``--workers N`` (0: in-process) or ``--ray ADDRESS``; ``kill_after`` [s] or None."""
     if ray_address is not None:
         return RayPool(ray_address, workers, kill_after)
@@ -203,4 +208,4 @@ def make_pool(workers: int | None = None, ray_address: str | None = None,
         workers = os.cpu_count() or 1
     if workers <= 0:
         return SequentialPool(kill_after)
-    return ProcessPool(workers, kill_after)
+    return ProcessPool(workers, kill_after, start_method)

@@ -45,6 +45,8 @@ class BenchConfig:
     kill_grace_s : a job still running this long past ``timeout_s`` (native code ignoring the limit) is
         killed with its worker process [s]
     progress : show a tqdm progress bar on stderr
+    start_method : how local worker processes start ("spawn"; "fork" shares the parent's
+        registered planners but deadlocked in multi-threaded C++ of the route planner)
     """
 
     scenarios: str
@@ -62,6 +64,7 @@ class BenchConfig:
     retry_errors: bool = False
     kill_grace_s: float = 30.0
     progress: bool = True
+    start_method: str = "spawn"
 
     def __post_init__(self) -> None:
         if not self.planners:
@@ -178,7 +181,7 @@ def run_bench(config: BenchConfig) -> BenchSummary:
 
     # backstop past the job's own limit, for native code that never returns to Python
     kill_after = config.timeout_s + config.kill_grace_s if config.timeout_s else None
-    pool = make_pool(config.workers, config.ray_address, kill_after)
+    pool = make_pool(config.workers, config.ray_address, kill_after, config.start_method)
     _write_config(out, {
         "started_at": datetime.now(UTC).isoformat(timespec="seconds"), "version": __version__,
         "host": socket.gethostname(), "python": sys.version.split()[0], "argv": sys.argv,

@@ -97,7 +97,7 @@ def test_broken_file_and_crashing_planners_become_rows_and_the_batch_goes_on(tmp
     (scen_dir / "AAA_Broken-1_1_T-1.xml").write_text("<commonRoad><this is not xml")
     out = tmp_path / "out"
     cfg = BenchConfig(scenarios=str(scen_dir), out=str(out), planners=("test-crash-plan", "test-crash-build"),
-                      workers=1, progress=False, list_file=None)
+                      workers=1, progress=False, list_file=None, start_method="fork")
     summary = run_bench(cfg)
     assert summary.total == 6 and summary.ran == 6
     rows = _rows(out)
@@ -138,7 +138,7 @@ def test_resume_skips_finished_jobs_drops_a_partial_line_and_never_duplicates(tm
 def test_a_dying_worker_process_becomes_an_error_row_and_the_pool_recovers(tmp_path, scen_dir):
     out = tmp_path / "out"
     cfg = BenchConfig(scenarios=str(scen_dir), out=str(out), planners=("test-die", "test-crash-plan"), workers=1,
-                      limit=1, progress=False)
+                      limit=1, progress=False, start_method="fork")
     summary = run_bench(cfg)
     assert summary.ran == 2
     by = {r["planner"]: r for r in _rows(out)}
@@ -161,7 +161,8 @@ def test_a_job_past_its_timeout_becomes_a_timeout_row(tmp_path, scen_dir):
 def test_a_job_deaf_to_its_timeout_is_killed_with_its_worker(tmp_path, scen_dir):
     out = tmp_path / "out"
     cfg = BenchConfig(scenarios=str(scen_dir), out=str(out), planners=("test-deaf", "test-crash-plan"), workers=1,
-                      timeout_s=6.0, kill_grace_s=1.0, limit=1, progress=False)  # 6 s: room to load
+                      timeout_s=6.0, kill_grace_s=1.0, limit=1, progress=False,  # 6 s: room to load
+                      start_method="fork")
     run_bench(cfg)
     by = {r["planner"]: r for r in _rows(out)}
     assert by["test-deaf"]["outcome"] == "timeout" and "killed" in by["test-deaf"]["detail"]

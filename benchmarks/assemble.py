@@ -1,0 +1,38 @@
+"""Assemble BENCHMARKS.md from the sections the benchmarks write into benchmarks/results/.
+
+    .venv/bin/python benchmarks/assemble.py
+
+Every section carries its own command, machine and date; this script only concatenates them
+(in the order below) under a short index, so BENCHMARKS.md never holds a figure that no command
+produced.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ORDER = [
+    ("summary.md", "Summary"),
+    ("planner_timing.md", "Planning-cycle time (hybrid vs Frenetix's C++ core)"),
+    ("closed_loop.md", "Closed loop on quick-50: all planners"),
+    ("risk.md", "Collision probability"),
+    ("primitives.md", "MP-RBFN: data set, accuracy, inference"),
+    ("bench.md", "Benchmark runner, Frenetix baseline and report"),
+]
+
+
+def main() -> None:
+    parts = ["# Benchmarks", "",
+             "Figures measured on this project's machines (2 cores, no GPU), each with the command that",
+             "produced it, the machine and the date. The machines are shared: times are medians, and",
+             "comparisons are made within one run. Sections:", ""]
+    present = [(f, t) for f, t in ORDER if (HERE / "results" / f).exists()]
+    parts += [f"- {t} (`benchmarks/results/{f}`)" for f, t in present] + [""]
+    for f, _ in present:
+        parts += [(HERE / "results" / f).read_text().rstrip(), ""]
+    (HERE.parent / "BENCHMARKS.md").write_text("\n".join(parts) + "\n")
+
+
+if __name__ == "__main__":
+    main()
