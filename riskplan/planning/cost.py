@@ -36,18 +36,19 @@ def cost_terms(states: np.ndarray, dt: float, road, p_coll: np.ndarray, weights:
     acc = np.diff(states[..., 2], axis=-1) / dt  # (C, N)
     a_bar = np.where(acc < 0, params.a_max, available_acceleration(states[:, :-1, 2], params))
     jerk = np.diff(acc, axis=-1) / dt
-    # road: every footprint corner inside the road bounds (plus a margin); the corners' path
-    # coordinates follow from the rear axle's (exact on straight roads)
-    excess = np.zeros_like(d)
-    c, sn = np.cos(dth), np.sin(dth)
+    # road: every footprint corner inside the road bounds (plus a margin); the corners are
+    # projected onto the path themselves (deriving them from the rear axle's path coordinates
+    # let the inner corners cut tight turns)
+    th = x[..., 4]
+    c, sn = np.cos(th), np.sin(th)
     front = params.rear_axle_to_center + 0.5 * params.length
     rear = params.rear_axle_to_center - 0.5 * params.length
-    for lon, lat in ((front, 0.5 * params.width), (front, -0.5 * params.width),
-                     (rear, 0.5 * params.width), (rear, -0.5 * params.width)):
-        s_c = s + lon * c - lat * sn
-        d_c = d + lon * sn + lat * c
-        lo, hi = road.lateral_bounds(s_c, margin=w.road_margin)
-        excess = np.maximum(excess, np.maximum(lo - d_c, 0.0) + np.maximum(d_c - hi, 0.0))
+    half = 0.5 * params.width
+    corners = np.stack([x[..., :2] + np.stack([lon * c - lat * sn, lon * sn + lat * c], -1)
+                        for lon, lat in ((front, half), (front, -half), (rear, half), (rear, -half))])
+    s_c, d_c = road.project(corners)  # (4, C, N)
+    lo, hi = road.lateral_bounds(s_c, margin=w.road_margin)
+    excess = (np.maximum(lo - d_c, 0.0) + np.maximum(d_c - hi, 0.0)).max(axis=0)
     terms = {
         "velocity": w.velocity * dt * np.sum(dv**2, -1) + w.velocity_terminal * dv[:, -1] ** 2,
         "acceleration": w.acceleration * dt * np.sum((acc / a_bar) ** 2, -1),

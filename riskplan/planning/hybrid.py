@@ -114,6 +114,12 @@ class HybridPlanner:
         status = ""
         for idx in order[: cfg.refine_attempts]:
             res = self.refiner.refine(ego, states[idx])
+            if res.success and not terms["off_road"][idx]:
+                # the refined trajectory must stay on the road where its primitive did
+                if cost_terms(res.states[None], obs.dt, road, p_traj[idx:idx + 1], cfg.cost, p)["off_road"][0]:
+                    failures += 1
+                    status = "refined trajectory leaves the road"
+                    continue
             if res.success:
                 timings["refinement"] = time.perf_counter() - t5
                 timings["total"] = time.perf_counter() - t0
