@@ -1,0 +1,73 @@
+"""``riskplan train``: train MP-RBFN on an OCP data set and write a self-describing checkpoint."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("train", help="train MP-RBFN (ridge init + AdamW)",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("--data", required=True, help="data set directory (riskplan dataset generate)")
+    p.add_argument("--out", required=True, help="checkpoint to write (e.g. riskplan/data/mprbfn.pt)")
+    p.add_argument("--minutes", type=float, default=30.0,
+                   help="AdamW time budget [min] (default 30; 0: ridge only)")
+    p.add_argument("--epochs", type=int, default=2000, help="AdamW epoch limit (default 2000)")
+    p.add_argument("--batch-size", type=int, default=None, help="AdamW batch size")
+    p.add_argument("--lr", type=float, default=None, help="AdamW peak learning rate")
+    p.add_argument("--kernels", type=int, default=1024, help="number of kernels K (default 1024)")
+    p.add_argument("--no-mirror", action="store_true", help="do not add mirror images")
+    p.add_argument("--max-shards", type=int, default=None, help="use only the first shards")
+    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--init", default=None,
+                   help="continue from this checkpoint (ridge refit of W, then AdamW)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_train)
+
+
+def _log(msg: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from riskplan.cli import UserError
+
+    if args.minutes < 0 or args.epochs < 0 or args.kernels <= 0 or args.threads <= 0:
+        raise UserError("--minutes, --epochs must be >= 0 and --kernels, --threads positive")
+    from dataclasses import replace
+
+    from riskplan.primitives.dataset import load_dataset
+    from riskplan.primitives.network import NetworkConfig
+    from riskplan.primitives.train import TrainConfig, train_and_save
+
+    try:
+        data = load_dataset(args.data, max_shards=args.max_shards)
+    except FileNotFoundError as exc:
+        raise UserError(str(exc)) from exc
+    cfg = TrainConfig(minutes=args.minutes, epochs=args.epochs, mirror=not args.no_mirror,
+                      threads=args.threads, seed=args.seed)
+    if args.batch_size:
+        cfg = replace(cfg, batch_size=args.batch_size)
+    if args.lr:
+        cfg = replace(cfg, lr=args.lr)
+    _log(f"data: {len(data)} kept solutions from {data.stats['shards']} shards "
+         f"({data.stats['solves']} solves), sha256 {data.sha256[:16]}")
+    init = None
+    if args.init:
+        from riskplan.primitives.model import load_model
+
+        try:
+            init_model = load_model(args.init)
+        except (FileNotFoundError, ValueError) as exc:
+            raise UserError(str(exc)) from exc
+        init = init_model.net
+        _log(f"continuing from {args.init}")
+    res = train_and_save(data, args.out, cfg, NetworkConfig(n_kernels=args.kernels), str(args.data),
+                         log=_log, progress=not args.no_progress, init=init,
+                         init_meta=init_model.meta if args.init else None)
+    print(json.dumps(res["metrics"]["network"]))
+    return 0

@@ -1,0 +1,352 @@
+"""Sharded, resumable generation of the minimum-jerk OCP data set, and its loading.
+
+Layout of a data set directory::
+
+    dataset.json            domain, OCP configuration, base seed, shard size (written once)
+    shard_000000.npz        one file per shard, written to a temporary name and renamed
+    ...
+
+Each shard holds ``q`` (n, 8), ``states`` (n, N + 1, 5), ``controls`` (n, N, 2), ``status`` (n,)
+(:data:`riskplan.primitives.ocp.STATUS_OK` = 0 for a kept solve), ``solver`` (n,) (0 fatrop,
+1 ipopt), ``iterations`` (n,), ``seed`` (the shard's entropy), ``xcheck_q`` / ``xcheck_err``
+(IPOPT re-solves of a random subset and their largest state difference to fatrop) and timing.
+The shard seed is ``numpy.random.SeedSequence([base_seed, shard_index])``, so shard ``i`` is the
+same whoever computes it (up to floating-point rounding: numpy's SIMD functions may differ by one
+ulp with memory alignment) and a re-run only computes the shards that are missing.
+
+Shards run on a local :class:`concurrent.futures.ProcessPoolExecutor` by default or, given an
+address, as Ray tasks on a cluster (``ray.init(address=...)``); the driver writes the files.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from riskplan.primitives.domain import DEFAULT_DOMAIN, Domain, mirror
+from riskplan.primitives.ocp import STATUS_OK, OCPConfig
+
+SOLVERS = ("fatrop", "ipopt")
+META_NAME = "dataset.json"
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class ShardSpec:
+    """Everything a worker needs to compute one shard (picklable).
+
+    Attributes
+    ----------
+    index : int
+        Shard index.
+    size : int
+        Number of boundary conditions sampled in the shard.
+    base_seed : int
+        Base seed of the data set.
+    xcheck_fraction : float
+        Share of the shard's problems re-solved with IPOPT as a cross-check [-].
+    fallback : bool
+        Re-solve fatrop failures with IPOPT.
+    domain : dict
+        :meth:`Domain.to_dict`.
+    ocp : dict
+        OCP configuration (:class:`OCPConfig` fields, vehicle as a dict).
+    """
+
+    index: int
+    size: int
+    base_seed: int
+    xcheck_fraction: float
+    fallback: bool
+    domain: dict
+    ocp: dict
+
+
+def _ocp_from_dict(d: dict) -> OCPConfig:
+    from riskplan.vehicle.params import VehicleParams
+
+    d = dict(d)
+    d["vehicle"] = VehicleParams(**d["vehicle"])
+    return OCPConfig(**d)
+
+
+def shard_seed(base_seed: int, index: int) -> np.random.SeedSequence:
+    """Deterministic seed of shard ``index``."""
+    return np.random.SeedSequence([int(base_seed), int(index)])
+
+
+def compute_shard(spec: ShardSpec) -> dict:
+    """Sample and solve one shard; returns the arrays to store (see the module docstring)."""
+    from riskplan.primitives.ocp import STATUS_RECHECK_FAILED, recheck, solve_min_jerk
+
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    domain = Domain.from_dict(spec.domain)
+    cfg = _ocp_from_dict(spec.ocp)
+    ss = shard_seed(spec.base_seed, spec.index)
+    rng = np.random.default_rng(ss)
+    q = domain.sample(spec.size, rng)
+    n, N = len(q), cfg.n_steps
+    states = np.full((n, N + 1, 5), np.nan)
+    controls = np.full((n, N, 2), np.nan)
+    status = np.zeros(n, np.int8)
+    solver = np.zeros(n, np.int8)
+    iters = np.zeros(n, np.int16)
+    xcheck = rng.uniform(size=n) < spec.xcheck_fraction
+    xq, xerr = [], []
+    for i in range(n):
+        r = solve_min_jerk(q[i], "fatrop", cfg, check=False)
+        if not r.ok and spec.fallback:
+            r2 = solve_min_jerk(q[i], "ipopt", cfg, check=False)
+            if r2.ok:
+                r = r2
+        states[i], controls[i] = r.states, r.controls
+        status[i], solver[i], iters[i] = r.status, SOLVERS.index(r.solver), r.iterations
+        if xcheck[i] and r.ok:
+            r2 = solve_min_jerk(q[i], "ipopt", cfg, check=False)
+            xq.append(i)
+            xerr.append(np.abs(r2.states - r.states).max() if r2.ok else np.inf)
+    # batched re-check (sampled queries are in the ego frame, so par = q[:, 3:])
+    cand = status == STATUS_OK
+    if cand.any():
+        ok, sim = recheck(q[cand, 3:], states[cand], controls[cand], cfg)
+        idx = np.flatnonzero(cand)
+        states[idx] = sim
+        status[idx[~ok]] = STATUS_RECHECK_FAILED
+    return dict(q=q, states=states, controls=controls, status=status, solver=solver,
+                iterations=iters, seed=np.array(ss.entropy, dtype=object).astype(str),
+                index=np.int64(spec.index), xcheck_idx=np.array(xq, dtype=np.int64),
+                xcheck_err=np.array(xerr, dtype=float), wall_s=np.float64(time.perf_counter() - t0),
+                cpu_s=np.float64(time.process_time() - c0))
+
+
+def shard_path(out: Path, index: int) -> Path:
+    return Path(out) / f"shard_{index:06d}.npz"
+
+
+def write_shard(out: Path, index: int, arrays: dict) -> Path:
+    """Write a shard atomically (temporary name, fsync, rename)."""
+    final = shard_path(out, index)
+    tmp = final.with_name(f".{final.stem}.{os.getpid()}.tmp.npz")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, final)
+    return final
+
+
+def _meta(domain: Domain, cfg: OCPConfig, base_seed: int, shard_size: int,
+          xcheck_fraction: float, fallback: bool) -> dict:
+    return dict(format=FORMAT_VERSION, domain=domain.to_dict(), ocp=asdict(cfg), base_seed=int(base_seed),
+                shard_size=int(shard_size), xcheck_fraction=float(xcheck_fraction), fallback=bool(fallback))
+
+
+def prepare(out: Path, domain: Domain, cfg: OCPConfig, base_seed: int, shard_size: int,
+            xcheck_fraction: float, fallback: bool) -> dict:
+    """Create ``out`` with its ``dataset.json`` or check that an existing one matches."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = _meta(domain, cfg, base_seed, shard_size, xcheck_fraction, fallback)
+    path = out / META_NAME
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old != json.loads(json.dumps(meta)):
+            raise ValueError(f"{path} was written with other settings; use another --out or the same "
+                             "settings (seed, shard size, domain, OCP)")
+    else:
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(meta, indent=2))
+        os.replace(tmp, path)
+    return meta
+
+
+def missing_shards(out: Path, n_shards: int) -> list[int]:
+    """Indices in ``range(n_shards)`` without a finished shard file."""
+    return [i for i in range(n_shards) if not shard_path(out, i).exists()]
+
+
+def _local_map(fn: Callable, specs: list, workers: int) -> Iterator:
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    if workers <= 1:
+        for s in specs:
+            yield fn(s)
+        return
+    ctx = mp.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+        futures = [ex.submit(fn, s) for s in specs]
+        try:
+            for f in as_completed(futures):
+                yield f.result()
+        finally:
+            for f in futures:
+                f.cancel()
+
+
+def _ray_map(fn: Callable, specs: list, address: str, max_in_flight: int) -> Iterator:
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(address=None if address == "local" else address, ignore_reinit_error=True,
+                 log_to_driver=False)
+    remote = ray.remote(fn)
+    pending, queue = [], list(specs)
+    while queue or pending:
+        while queue and len(pending) < max_in_flight:
+            pending.append(remote.remote(queue.pop(0)))
+        done, pending = ray.wait(pending, num_returns=1)
+        yield ray.get(done[0])
+
+
+def generate(out: str | Path, count: int, workers: int = 2, shard_size: int = 2000, base_seed: int = 0,
+             ray_address: str | None = None, domain: Domain = DEFAULT_DOMAIN, cfg: OCPConfig | None = None,
+             xcheck_fraction: float = 0.01, fallback: bool = False, progress: bool = True,
+             log: Callable[[str], None] | None = None) -> dict:
+    """Generate (or complete) a data set of ``count`` sampled boundary conditions.
+
+    Parameters
+    ----------
+    out : directory of the data set (created; an existing one is resumed)
+    count : number of boundary conditions to sample (rounded up to whole shards); the number of
+        kept (converged and re-checked) solutions is reported
+    workers : local worker processes (ignored with ``ray_address``)
+    shard_size : problems per shard (a killed run loses at most the shards in flight)
+    base_seed : base seed; shard ``i`` uses ``SeedSequence([base_seed, i])``
+    ray_address : Ray cluster address (``"auto"``, ``"ray://host:10001"``, or ``"local"`` for a
+        fresh local Ray instance); None uses a local process pool
+    xcheck_fraction : share of solves re-solved with IPOPT as a cross-check
+    fallback : re-solve fatrop failures with IPOPT
+
+    Returns
+    -------
+    dict with the run's shards, solves, kept solves, wall time and solves/s
+    """
+    cfg = cfg or OCPConfig()
+    if count <= 0 or shard_size <= 0 or workers <= 0:
+        raise ValueError("count, shard_size and workers must be positive")
+    out = Path(out)
+    meta = prepare(out, domain, cfg, base_seed, shard_size, xcheck_fraction, fallback)
+    n_shards = -(-int(count) // int(shard_size))
+    todo = missing_shards(out, n_shards)
+    specs = [ShardSpec(i, shard_size, base_seed, xcheck_fraction, fallback, meta["domain"], meta["ocp"])
+             for i in todo]
+    t0 = time.perf_counter()
+    solves = kept = 0
+    bar = None
+    if progress:
+        import sys
+
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(specs) * shard_size, unit="solve", smoothing=0.05, dynamic_ncols=True,
+                   mininterval=1.0 if sys.stderr.isatty() else 30.0,
+                   desc=f"{n_shards - len(todo)}/{n_shards} shards done")
+    it = (_ray_map(compute_shard, specs, ray_address, max_in_flight=max(2, 2 * workers))
+          if ray_address else _local_map(compute_shard, specs, workers))
+    done = 0
+    for arrays in it:
+        write_shard(out, int(arrays["index"]), arrays)
+        done += 1
+        solves += len(arrays["status"])
+        kept += int((arrays["status"] == STATUS_OK).sum())
+        el = time.perf_counter() - t0
+        if bar is not None:
+            bar.set_description(f"{n_shards - len(todo) + done}/{n_shards} shards done")
+            bar.set_postfix(solves_s=f"{solves / el:.1f}", success=f"{kept / max(solves, 1):.3f}")
+            bar.update(len(arrays["status"]))
+        if log is not None:
+            log(f"shard {int(arrays['index'])}: {len(arrays['status'])} solves, "
+                f"{int((arrays['status'] == STATUS_OK).sum())} kept, {float(arrays['wall_s']):.1f} s")
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - t0
+    return dict(shards_total=n_shards, shards_run=len(specs), solves=solves, kept=kept, wall_s=wall,
+                solves_per_s=solves / wall if wall > 0 else 0.0)
+
+
+def shard_files(data: str | Path) -> list[Path]:
+    """Finished shard files of a data set, sorted by index."""
+    return sorted(Path(data).glob("shard_[0-9][0-9][0-9][0-9][0-9][0-9].npz"))
+
+
+def load_meta(data: str | Path) -> dict:
+    path = Path(data) / META_NAME
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: not a data set directory")
+    return json.loads(path.read_text())
+
+
+@dataclass
+class Dataset:
+    """Kept solutions of a data set (converged and re-checked).
+
+    Attributes
+    ----------
+    q : ndarray (M, 8); states : ndarray (M, N + 1, 5); controls : ndarray (M, N, 2)
+    shard : ndarray (M,) shard index of each solution
+    meta : dict (dataset.json)
+    stats : dict (solves, kept, wall and CPU seconds summed over shards, cross-check errors)
+    sha256 : str  hash over the kept q and states (identifies the training data)
+    """
+
+    q: np.ndarray
+    states: np.ndarray
+    controls: np.ndarray
+    shard: np.ndarray
+    meta: dict
+    stats: dict
+    sha256: str
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+
+def load_dataset(data: str | Path, max_shards: int | None = None, dtype=np.float64) -> Dataset:
+    """Load the kept solutions of every finished shard (failed solves are dropped here)."""
+    meta = load_meta(data)
+    files = shard_files(data)
+    if max_shards is not None:
+        files = files[:max_shards]
+    qs, sts, cts, sh = [], [], [], []
+    solves = kept = 0
+    wall = cpu = 0.0
+    xerr = []
+    h = hashlib.sha256()
+    for f in files:
+        with np.load(f, allow_pickle=False) as z:
+            ok = z["status"] == STATUS_OK
+            solves += len(ok)
+            kept += int(ok.sum())
+            wall += float(z["wall_s"])
+            cpu += float(z["cpu_s"])
+            xerr.append(z["xcheck_err"])
+            q, st = z["q"][ok], z["states"][ok]
+            h.update(np.ascontiguousarray(q).tobytes())
+            h.update(np.ascontiguousarray(st).tobytes())
+            qs.append(q)
+            sts.append(st.astype(dtype))
+            cts.append(z["controls"][ok].astype(dtype))
+            sh.append(np.full(int(ok.sum()), int(z["index"])))
+    if not files:
+        raise FileNotFoundError(f"no shard files in {data}")
+    xe = np.concatenate(xerr) if xerr else np.zeros(0)
+    stats = dict(shards=len(files), solves=solves, kept=kept, shard_wall_s=wall, shard_cpu_s=cpu,
+                 xcheck_n=int(len(xe)), xcheck_max=float(xe.max()) if len(xe) else None,
+                 xcheck_p99=float(np.percentile(xe, 99)) if len(xe) else None)
+    return Dataset(np.concatenate(qs), np.concatenate(sts), np.concatenate(cts), np.concatenate(sh),
+                   meta, stats, h.hexdigest())
+
+
+def with_mirror(q: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Append the mirror images (negate y, theta, delta) of (q, states): (2M, 8), (2M, N + 1, 5)."""
+    mq, ms, _ = mirror(q, states)
+    return np.concatenate([q, mq]), np.concatenate([states, ms])

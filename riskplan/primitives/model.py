@@ -1,0 +1,232 @@
+"""Loading and querying a trained MP-RBFN: ``load_model()`` and ``MPRBFNModel.predict``.
+
+The checkpoint (a ``torch.save`` dictionary, default ``riskplan/data/mprbfn.pt``) is
+self-describing: network configuration, parameters, normalisation, the training domain
+(:class:`riskplan.primitives.domain.Domain`), the data set it was trained on (count, hash,
+generation statistics) and the held-out metrics.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import warnings
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from riskplan.primitives.domain import Domain
+
+CHECKPOINT_FORMAT = 1
+DEFAULT_CHECKPOINT = "mprbfn.pt"
+
+
+class OutOfDomainWarning(UserWarning):
+    """Some queries lie outside the training domain of the network."""
+
+
+def default_checkpoint_path() -> Path:
+    """Path of the checkpoint shipped with the package."""
+    return Path(str(resources.files("riskplan") / "data" / DEFAULT_CHECKPOINT))
+
+
+def _validate_q(q) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    if q.ndim == 1:
+        q = q[None]
+    if q.ndim != 2 or q.shape[1] != 8:
+        raise ValueError(f"q must have shape (N, 8) [x0, y0, theta0, v0, delta0, xf, yf, thetaf], "
+                         f"got {q.shape}")
+    if not np.isfinite(q).all():
+        bad = int((~np.isfinite(q)).any(1).sum())
+        raise ValueError(f"q has {bad} rows with NaN or inf")
+    return q
+
+
+def to_start_frame(q: np.ndarray) -> np.ndarray:
+    """(N, 8) queries -> (N, 5) [v0, delta0, xf, yf, thetaf] with the goal in the start frame."""
+    c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+    dx, dy = q[:, 5] - q[:, 0], q[:, 6] - q[:, 1]
+    return np.stack([q[:, 3], q[:, 4], c * dx + s * dy, -s * dx + c * dy, q[:, 7] - q[:, 2]], 1)
+
+
+def from_start_frame(states: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Rigid transformation of start-frame states (N, T, 5) back to the frame of ``q`` (in place)."""
+    c, s = np.cos(q[:, 2])[:, None], np.sin(q[:, 2])[:, None]
+    x, y = states[..., 0].copy(), states[..., 1]
+    states[..., 0] = q[:, 0:1] + c * x - s * y
+    states[..., 1] = q[:, 1:2] + s * x + c * y
+    states[..., 4] += q[:, 2:3]
+    return states
+
+
+@dataclass
+class Prediction:
+    """States and the in-domain mask of a :meth:`MPRBFNModel.predict` call."""
+
+    states: np.ndarray
+    in_domain: np.ndarray
+
+
+class MPRBFNModel:
+    """A trained MP-RBFN ready for inference.
+
+    Attributes
+    ----------
+    net : riskplan.primitives.network.MPRBFN (float32, eval mode)
+    domain : Domain  the training domain (stored in the checkpoint)
+    meta : dict  everything else the checkpoint holds (data set, metrics, training)
+    last_in_domain : ndarray of bool or None  mask of the last :meth:`predict` call
+    """
+
+    def __init__(self, net, domain: Domain, meta: dict) -> None:
+        from riskplan.primitives.network import FusedMPRBFN
+
+        self.net = net.float().eval()
+        self.domain = domain
+        self.meta = meta
+        self._fused = FusedMPRBFN(self.net)
+        self.last_in_domain: np.ndarray | None = None
+
+    @property
+    def n_steps(self) -> int:
+        return self.net.cfg.n_steps
+
+    @property
+    def dt(self) -> float:
+        return self.net.cfg.horizon / self.net.cfg.n_steps
+
+    def in_domain(self, q) -> np.ndarray:
+        """(N,) bool: which queries lie in the training domain (checked in the start frame)."""
+        q = _validate_q(q)
+        qe = to_start_frame(q)
+        z = np.zeros(len(q))
+        return self.domain.contains(np.stack([z, z, z, *qe.T], 1))
+
+    def predict(self, q, out_of_domain: str = "warn", return_mask: bool = False):
+        """Trajectories for a batch of queries.
+
+        Parameters
+        ----------
+        q : (N, 8) or (8,) [x0, y0, theta0, v0, delta0, xf, yf, thetaf] [m, m, rad, m/s, rad, m, m, rad]
+        out_of_domain : what to do with queries outside the training domain: "warn" (default;
+            an :class:`OutOfDomainWarning` with their count, predictions still returned),
+            "nan" (their rows are NaN), "raise" (ValueError) or "ignore" (mask only)
+        return_mask : also return the in-domain mask
+
+        Returns
+        -------
+        (N, 31, 5) float64 [x, y, v, delta, theta] at t = 0, 0.1, ..., 3 s in the frame of ``q``
+        (and the (N,) bool in-domain mask if ``return_mask``); the mask of the last call is also
+        kept in :attr:`last_in_domain`.
+        """
+        import torch
+
+        if out_of_domain not in ("warn", "nan", "raise", "ignore"):
+            raise ValueError(f"out_of_domain must be warn, nan, raise or ignore, got {out_of_domain!r}")
+        q = _validate_q(q)
+        qe = to_start_frame(q)
+        z = np.zeros(len(q))
+        mask = self.domain.contains(np.stack([z, z, z, *qe.T], 1))
+        self.last_in_domain = mask
+        n_out = int((~mask).sum())
+        if n_out:
+            msg = f"{n_out} of {len(q)} MP-RBFN queries are outside the training domain"
+            if out_of_domain == "raise":
+                raise ValueError(msg)
+            if out_of_domain == "warn":
+                warnings.warn(msg, OutOfDomainWarning, stacklevel=2)
+        with torch.inference_mode():
+            sm = self._fused.state_major(torch.from_numpy(qe.astype(np.float32))).numpy()
+        out = np.empty((len(q), sm.shape[2], sm.shape[1]))
+        out[...] = sm.transpose(0, 2, 1)  # float32 -> float64 in the same pass
+        if np.any(q[:, :3]):
+            out = from_start_frame(out, q)
+        if n_out and out_of_domain == "nan":
+            out[~mask] = np.nan
+        return (out, mask) if return_mask else out
+
+    def predict_start_frame_f32(self, qe):
+        """Lean path for benchmarks: (N, 5) float32 torch tensor -> (N, 31, 5) float32 tensor."""
+        import torch
+
+        with torch.inference_mode():
+            return self._fused(qe)
+
+
+def save_checkpoint(path: str | Path, net, domain: Domain, meta: dict) -> str:
+    """Write a self-describing checkpoint; returns its sha256."""
+    import torch
+
+    state = {k: v.detach().cpu().float().clone() for k, v in net.state_dict().items()}
+    blob = dict(format=CHECKPOINT_FORMAT, kind="MP-RBFN", network_config=net.cfg.to_dict(),
+                state_dict=state, domain=domain.to_dict(),
+                state_names=("x", "y", "v", "delta", "theta"),
+                query_names=("x0", "y0", "theta0", "v0", "delta0", "xf", "yf", "thetaf"),
+                dt=net.cfg.horizon / net.cfg.n_steps, horizon=net.cfg.horizon, **meta)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(blob, tmp)
+    tmp.replace(path)
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def load_model(path: str | Path | None = None) -> MPRBFNModel:
+    """Load an MP-RBFN checkpoint (default: the one shipped in ``riskplan/data``).
+
+    Returns
+    -------
+    MPRBFNModel
+    """
+    import torch
+
+    from riskplan.primitives.network import MPRBFN, NetworkConfig
+
+    path = Path(path) if path is not None else default_checkpoint_path()
+    if not path.exists():
+        raise FileNotFoundError(f"MP-RBFN checkpoint {path} not found")
+    blob = torch.load(path, map_location="cpu", weights_only=False)
+    if blob.get("kind") != "MP-RBFN" or blob.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path} is not an MP-RBFN checkpoint of format {CHECKPOINT_FORMAT}")
+    net = MPRBFN(NetworkConfig(**blob["network_config"]))
+    net.load_state_dict(blob["state_dict"])
+    meta = {k: v for k, v in blob.items() if k not in ("state_dict",)}
+    return MPRBFNModel(net, Domain.from_dict(blob["domain"]), meta)
+
+
+def trajectory_errors(pred: np.ndarray, ref: np.ndarray) -> dict[str, np.ndarray]:
+    """Point-wise errors (M, T) between predicted and reference states (M, T, 5).
+
+    Returns
+    -------
+    dict: position [m], heading [rad, wrapped], velocity [m/s], steering [rad] (absolute)
+    """
+    d = pred - ref
+    return dict(position=np.hypot(d[..., 0], d[..., 1]),
+                heading=np.abs(np.angle(np.exp(1j * d[..., 4]))),
+                velocity=np.abs(d[..., 2]), steering=np.abs(d[..., 3]))
+
+
+def error_summary(pred: np.ndarray, ref: np.ndarray) -> dict[str, dict[str, float]]:
+    """Mean, p95 and max of each error over all (trajectory, step) points, plus the p95 of the
+    per-trajectory maximum position error."""
+    out = {}
+    for k, e in trajectory_errors(pred, ref).items():
+        out[k] = dict(mean=float(e.mean()), p95=float(np.percentile(e, 95)), max=float(e.max()))
+    pe = trajectory_errors(pred, ref)["position"].max(1)
+    out["position"]["traj_max_p95"] = float(np.percentile(pe, 95))
+    out["n"] = int(len(pred))
+    return out
+
+
+def binned_summary(pred: np.ndarray, ref: np.ndarray, v0: np.ndarray,
+                   edges=(0.0, 5.0, 10.0, 15.0, 20.0, 28.0001)) -> list[dict]:
+    """:func:`error_summary` per v0 bin [m/s]."""
+    rows = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        m = (v0 >= lo) & (v0 < hi)
+        if m.any():
+            rows.append(dict(v0_lo=lo, v0_hi=min(hi, 28.0), **error_summary(pred[m], ref[m])))
+    return rows

@@ -1,0 +1,176 @@
+"""MP-RBFN network, training, checkpoint and model API."""
+
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from riskplan.primitives.dataset import generate, load_dataset
+from riskplan.primitives.model import OutOfDomainWarning, load_model, save_checkpoint
+from riskplan.primitives.network import MPRBFN, FusedMPRBFN, NetworkConfig
+from riskplan.primitives.polynomial import hermite_baseline
+from riskplan.primitives.train import TrainConfig, prepare_tensors, ridge_fit, train_and_save
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("nds")
+    generate(out, count=320, workers=1, shard_size=40, base_seed=7, progress=False, xcheck_fraction=0.0)
+    return out, load_dataset(out)
+
+
+@pytest.fixture(scope="module")
+def trained(data, tmp_path_factory):
+    path, d = data
+    ckpt = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
+    cfg = TrainConfig(test_every=8, val_every=8, minutes=0.03, epochs=3, batch_size=256, threads=1)
+    res = train_and_save(d, ckpt, cfg, NetworkConfig(n_kernels=64), str(path), log=None, progress=False)
+    return ckpt, res, d
+
+
+def test_shapes_and_parameter_count():
+    net = MPRBFN()
+    qe = torch.zeros(7, 5)
+    assert net(qe).shape == (7, 31, 5)
+    n = sum(p.numel() for p in net.parameters())
+    assert n == 1024 * 5 + 1024 + 1024 + 1024 * 155 + 155
+
+
+def test_torch_baseline_matches_numpy():
+    from riskplan.primitives.domain import DEFAULT_DOMAIN
+
+    q = DEFAULT_DOMAIN.sample(300, np.random.default_rng(0))
+    net = MPRBFN().double()
+    net.bv.data = net.bv.double()
+    bt = net.baseline(torch.tensor(q[:, 3:])).numpy()
+    np.testing.assert_allclose(bt, hermite_baseline(q), atol=1e-4)
+
+
+def test_fused_matches_module():
+    torch.manual_seed(0)
+    net = MPRBFN(NetworkConfig(n_kernels=128))
+    with torch.no_grad():
+        net.W.normal_()
+        net.c.normal_()
+        net.eps.uniform_(0.5, 3)
+        net.in_mean.normal_()
+        net.in_std.uniform_(0.5, 2)
+        net.out_scale.uniform_(0, 1)
+    qe = torch.randn(50, 5)
+    with torch.inference_mode():
+        np.testing.assert_allclose(FusedMPRBFN(net)(qe).numpy(), net(qe).numpy(), atol=1e-3, rtol=1e-4)
+
+
+def test_ridge_matches_lstsq_and_reduces_loss(data):
+    _, d = data
+    net = MPRBFN(NetworkConfig(n_kernels=32))
+    qe, R = prepare_tensors(d.q, d.states, net)
+    with torch.no_grad():
+        net.in_mean.copy_(qe.mean(0))
+        net.in_std.copy_(qe.std(0))
+        net.out_scale.fill_(1.0)
+        net.Z.copy_(torch.randn(32, 5, generator=torch.Generator().manual_seed(1)))
+        net.eps.fill_(0.5)
+    before = float((R**2).mean())
+    ridge_fit(net, qe, R, lam=1e-12)
+    with torch.no_grad():
+        phi = torch.cat([net.features(qe), torch.ones(len(qe), 1)], 1).double()
+        ref = torch.linalg.lstsq(phi, R.double()).solution
+        pred = phi @ torch.cat([net.W, net.b[None]]).double()
+        after = float(((pred - R.double()) ** 2).mean())
+        best = float(((phi @ ref - R.double()) ** 2).mean())
+    assert after < 0.8 * before
+    assert after == pytest.approx(best, rel=1e-3)
+
+
+def test_training_reduces_loss_and_hits_endpoints(trained):
+    ckpt, res, d = trained
+    info = res["training"]
+    assert info["loss_ridge_val"] < info["loss_init_val"]
+    m = load_model(ckpt)
+    q = d.q[:50]
+    st = m.predict(q, out_of_domain="ignore")
+    np.testing.assert_allclose(st[:, 0], np.c_[np.zeros((50, 2)), q[:, 3:5], np.zeros(50)], atol=1e-4)
+    np.testing.assert_allclose(st[:, -1, [0, 1, 4]], q[:, 5:8], atol=2e-3)
+    net_err = res["metrics"]["network"]["position"]["mean"]
+    assert net_err < res["metrics"]["hermite"]["position"]["mean"]
+
+
+def test_checkpoint_round_trip(trained, tmp_path):
+    ckpt, res, d = trained
+    m = load_model(ckpt)
+    assert m.meta["dataset"]["kept"] == len(d)
+    assert m.meta["dataset"]["sha256"] == d.sha256
+    assert "network" in m.meta["metrics"]
+    out2 = tmp_path / "again.pt"
+    save_checkpoint(out2, m.net, m.domain, {k: v for k, v in m.meta.items()
+                                            if k in ("dataset", "metrics", "training")})
+    m2 = load_model(out2)
+    q = d.q[:20]
+    np.testing.assert_array_equal(m.predict(q), m2.predict(q))
+    assert m2.domain == m.domain
+
+
+def test_predict_dtype_frame_and_errors(trained):
+    ckpt, _, d = trained
+    m = load_model(ckpt)
+    q = d.q[:10]
+    st = m.predict(q)
+    assert st.dtype == np.float64 and st.shape == (10, 31, 5)
+    assert m.predict(q[0]).shape == (1, 31, 5)
+    # rigid transformation of the start pose moves the prediction with it
+    th, x0, y0 = 0.4, 3.0, -1.0
+    c, s = np.cos(th), np.sin(th)
+    q2 = q.copy()
+    q2[:, 0], q2[:, 1], q2[:, 2] = x0, y0, th
+    q2[:, 5] = x0 + c * q[:, 5] - s * q[:, 6]
+    q2[:, 6] = y0 + s * q[:, 5] + c * q[:, 6]
+    q2[:, 7] = q[:, 7] + th
+    st2 = m.predict(q2)
+    np.testing.assert_allclose(st2[..., 0], x0 + c * st[..., 0] - s * st[..., 1], atol=1e-4)
+    np.testing.assert_allclose(st2[..., 4], st[..., 4] + th, atol=1e-5)
+    with pytest.raises(ValueError):
+        m.predict(np.full((2, 8), np.nan))
+    with pytest.raises(ValueError):
+        m.predict(np.zeros((3, 7)))
+    with pytest.raises(ValueError):
+        m.predict(q, out_of_domain="bogus")
+
+
+def test_out_of_domain_is_reported(trained):
+    ckpt, _, d = trained
+    m = load_model(ckpt)
+    q = np.array([[0, 0, 0, 10.0, 0, 30.0, 0, 0], [0, 0, 0, 40.0, 0, 30.0, 0, 0]])
+    with pytest.warns(OutOfDomainWarning, match="1 of 2"):
+        st, mask = m.predict(q, return_mask=True)
+    assert mask.tolist() == [True, False]
+    assert m.last_in_domain.tolist() == [True, False]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        st = m.predict(q, out_of_domain="nan")
+    assert np.isnan(st[1]).all() and np.isfinite(st[0]).all()
+    with pytest.raises(ValueError):
+        m.predict(q, out_of_domain="raise")
+
+
+def test_shipped_model_loads_if_present():
+    from riskplan.primitives.model import default_checkpoint_path
+
+    if not default_checkpoint_path().exists():
+        pytest.skip("no shipped checkpoint")
+    m = load_model()
+    q = np.array([[0, 0, 0, 10.0, 0.0, 30.0, 1.0, 0.05]])
+    st = m.predict(q)
+    assert st.shape == (1, 31, 5)
+    assert m.meta["dataset"]["effective_count"] > 0
+
+
+def test_import_is_lazy():
+    import subprocess
+    import sys
+
+    code = ("import sys, riskplan, riskplan.cli; from riskplan.primitives import load_model; "
+            "print('casadi' in sys.modules, 'torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
