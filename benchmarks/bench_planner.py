@@ -72,7 +72,7 @@ def main() -> int:
             print(f"[{i + 1}/{len(files)}] {sc.scenario_id} {name}: {res.outcome}, {len(res.plan_times)} cycles, "
                   f"median {1e3 * np.median(res.plan_times) if len(res.plan_times) else float('nan'):.1f} ms, "
                   f"elapsed {time.time() - t_start:.0f} s", flush=True)
-    lines = [f"Machine: {describe()}", "",
+    lines = ["## Planning-cycle time in closed loop", "", f"Machine: {describe()}", "",
              f"Command: `.venv/bin/python benchmarks/bench_planner.py --scenarios {args.scenarios}"
              + (f" --list {args.list}" if args.list else "") + f" --planners {args.planners}"
              + (f" --limit {args.limit}" if args.limit else "") + "`", "",
