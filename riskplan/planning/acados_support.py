@@ -72,14 +72,21 @@ def build_ocp_solver(ocp, key: str, verbose: bool = False):
     ocp.code_export_directory = str(folder / "c_generated_code")
     json_file = str(folder / "acados_ocp.json")
     lib = folder / "c_generated_code" / f"libacados_ocp_solver_{ocp.model.name}.so"
+    import fcntl
+
     cwd = os.getcwd()
-    os.chdir(folder)  # acados writes some files relative to the working directory
-    try:
-        if lib.exists():
-            return at.AcadosOcpSolver(ocp, json_file=json_file, build=False, generate=False, verbose=verbose)
-        return at.AcadosOcpSolver(ocp, json_file=json_file, verbose=verbose)
-    finally:
-        os.chdir(cwd)
+    # one builder at a time per solver: parallel workers (bench, tests) share the cache, and a
+    # library loaded while another process rewrites it crashes
+    with open(folder / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        os.chdir(folder)  # acados writes some files relative to the working directory
+        try:
+            if lib.exists():
+                return at.AcadosOcpSolver(ocp, json_file=json_file, build=False, generate=False, verbose=verbose)
+            return at.AcadosOcpSolver(ocp, json_file=json_file, verbose=verbose)
+        finally:
+            os.chdir(cwd)
+            fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 def tiny_ocp_check() -> tuple[bool, str]:

@@ -23,7 +23,7 @@ import numpy as np
 from riskplan.planning.acados_support import quiet_c_stdout
 from riskplan.planning.cost import cost_terms
 from riskplan.planning.fallback import braking_trajectory
-from riskplan.planning.refine import ELLIPSE_MAX, _combined_expr, _finish
+from riskplan.planning.refine import ELLIPSE_MAX, _combined_expr, _finish, apply_sqp_options, apply_vehicle_constraints
 from riskplan.planning.registry import register
 from riskplan.planning.risk_eval import trajectory_risk
 from riskplan.types import Observation, PlanResult, Trajectory
@@ -117,28 +117,8 @@ class MpcOnlyPlanner:
         ocp.cost.W_e = np.diag(term) / config.dt  # acados scales stage costs by dt, not the terminal
         ocp.cost.yref = np.zeros(8)
         ocp.cost.yref_e = np.zeros(6)
-        ocp.constraints.x0 = np.zeros(5)
-        ocp.constraints.idxbx = np.array([2, 3])
-        ocp.constraints.lbx = np.array([params.v_min, -params.delta_max])
-        ocp.constraints.ubx = np.array([params.v_max, params.delta_max])
-        ocp.constraints.idxbu = np.array([0, 1])
-        ocp.constraints.lbu = np.array([-params.a_max, -params.v_delta_max])
-        ocp.constraints.ubu = np.array([params.a_max, params.v_delta_max])
-        ocp.constraints.lh = np.array([-1.0])
-        ocp.constraints.uh = np.array([ELLIPSE_MAX])
-        ocp.constraints.idxsh = np.array([0])
-        ocp.cost.zl = ocp.cost.zu = ocp.cost.Zl = ocp.cost.Zu = np.array([config.slack_weight])
-        opts = ocp.solver_options
-        opts.tf = n * config.dt
-        opts.integrator_type = "ERK"
-        opts.sim_method_num_stages = 4
-        opts.sim_method_num_steps = 1
-        opts.qp_solver = "PARTIAL_CONDENSING_HPIPM"
-        opts.hessian_approx = "EXACT"  # see RefineConfig.hessian
-        opts.regularize_method = "PROJECT"
-        opts.nlp_solver_type = "SQP"
-        opts.nlp_solver_max_iter = config.sqp_iterations
-        opts.print_level = 0
+        apply_vehicle_constraints(ocp, params, config.slack_weight)
+        apply_sqp_options(ocp.solver_options, n, config.dt, config.sqp_iterations)  # see RefineConfig.hessian
         with contextlib.redirect_stdout(io.StringIO()):
             self._solver = build_ocp_solver(ocp, repr((config, params, ELLIPSE_MAX, "mpc-only-v2")))
 

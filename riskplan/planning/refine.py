@@ -124,6 +124,51 @@ def _combined_expr(x, u, params: VehicleParams):
     return casadi_combined_acceleration_smooth(x[2], x[3], u[0], params) + 1.0
 
 
+def apply_vehicle_constraints(ocp, params: VehicleParams, slack_weight: float, terminal_bounds: bool = False) -> None:
+    """The vehicle's bounds (v, delta, a, v_delta), x0 and the softened acceleration ellipse of an
+    acados OCP whose model has ``con_h_expr = _combined_expr``; shared by every acados OCP here."""
+    c = ocp.constraints
+    c.x0 = np.zeros(5)
+    c.idxbx = np.array([2, 3])
+    c.lbx = np.array([params.v_min, -params.delta_max])
+    c.ubx = np.array([params.v_max, params.delta_max])
+    if terminal_bounds:
+        c.idxbx_e = np.array([2, 3])
+        c.lbx_e = c.lbx
+        c.ubx_e = c.ubx
+    c.idxbu = np.array([0, 1])
+    c.lbu = np.array([-params.a_max, -params.v_delta_max])
+    c.ubu = np.array([params.a_max, params.v_delta_max])
+    # lower bound -1 (never active): a bound at the ellipse's minimum 0 made HPIPM return NaN
+    c.lh = np.array([-1.0])
+    c.uh = np.array([ELLIPSE_MAX])
+    c.idxsh = np.array([0])
+    ocp.cost.zl = ocp.cost.zu = np.array([slack_weight])
+    ocp.cost.Zl = ocp.cost.Zu = np.array([slack_weight])
+
+
+def apply_sqp_options(opts, n: int, dt: float, max_iter: int, hessian: str = "EXACT",
+                      globalization: str = "FIXED_STEP", levenberg_marquardt: float = 0.0,
+                      tol: float | None = None) -> None:
+    """SQP with HPIPM (partial condensing) and ERK RK4, one step per interval (the numpy scheme)."""
+    opts.tf = n * dt
+    opts.integrator_type = "ERK"
+    opts.sim_method_num_stages = 4
+    opts.sim_method_num_steps = 1
+    opts.qp_solver = "PARTIAL_CONDENSING_HPIPM"
+    opts.hessian_approx = hessian
+    if hessian == "EXACT":
+        opts.regularize_method = "PROJECT"
+    opts.nlp_solver_type = "SQP"
+    opts.nlp_solver_max_iter = max_iter
+    if tol is not None:
+        opts.nlp_solver_tol_stat = opts.nlp_solver_tol_eq = tol
+        opts.nlp_solver_tol_ineq = opts.nlp_solver_tol_comp = tol
+    opts.print_level = 0
+    opts.globalization = globalization
+    opts.levenberg_marquardt = levenberg_marquardt
+
+
 class AcadosRefiner:
     """acados SQP + HPIPM backend (generated once per configuration and cached on disk)."""
 
@@ -160,41 +205,9 @@ class AcadosRefiner:
         ocp.cost.W_e = config.terminal_factor * q
         ocp.cost.yref = np.zeros(7)
         ocp.cost.yref_e = np.zeros(5)
-        ocp.constraints.x0 = np.zeros(5)
-        ocp.constraints.idxbx = np.array([2, 3])
-        ocp.constraints.lbx = np.array([params.v_min, -params.delta_max])
-        ocp.constraints.ubx = np.array([params.v_max, params.delta_max])
-        ocp.constraints.idxbx_e = np.array([2, 3])
-        ocp.constraints.lbx_e = ocp.constraints.lbx
-        ocp.constraints.ubx_e = ocp.constraints.ubx
-        ocp.constraints.idxbu = np.array([0, 1])
-        ocp.constraints.lbu = np.array([-params.a_max, -params.v_delta_max])
-        ocp.constraints.ubu = np.array([params.a_max, params.v_delta_max])
-        # lower bound -1 (never active): a bound at the ellipse's minimum 0 made HPIPM return NaN
-        ocp.constraints.lh = np.array([-1.0])
-        ocp.constraints.uh = np.array([ELLIPSE_MAX])
-        ocp.constraints.idxsh = np.array([0])
-        w = config.slack_weight
-        ocp.cost.zl = ocp.cost.zu = np.array([w])
-        ocp.cost.Zl = ocp.cost.Zu = np.array([w])
-        opts = ocp.solver_options
-        opts.tf = n * config.dt
-        opts.integrator_type = "ERK"
-        opts.sim_method_num_stages = 4
-        opts.sim_method_num_steps = 1
-        opts.qp_solver = "PARTIAL_CONDENSING_HPIPM"
-        opts.hessian_approx = config.hessian
-        if config.hessian == "EXACT":
-            opts.regularize_method = "PROJECT"
-        opts.nlp_solver_type = "SQP"
-        opts.nlp_solver_max_iter = config.max_iter
-        opts.nlp_solver_tol_stat = config.tol
-        opts.nlp_solver_tol_eq = config.tol
-        opts.nlp_solver_tol_ineq = config.tol
-        opts.nlp_solver_tol_comp = config.tol
-        opts.print_level = 0
-        opts.globalization = config.globalization
-        opts.levenberg_marquardt = config.levenberg_marquardt
+        apply_vehicle_constraints(ocp, params, config.slack_weight, terminal_bounds=True)
+        apply_sqp_options(ocp.solver_options, n, config.dt, config.max_iter, config.hessian,
+                          config.globalization, config.levenberg_marquardt, config.tol)
         key = repr((config, params, ELLIPSE_MAX, "v1"))
         with contextlib.redirect_stdout(io.StringIO()):
             self._solver = build_ocp_solver(ocp, key)
