@@ -37,6 +37,12 @@ def prepare() -> None:
     global _READY
     if _READY:
         return
+    import importlib.util
+
+    if importlib.util.find_spec("torch") is not None:
+        # acados' libraries are loaded RTLD_GLOBAL; BLASFEO's BLAS-named symbols would then
+        # interpose on torch's if torch were loaded later (segfault in torch's first use)
+        import torch  # noqa: F401
     root = acados_root()
     os.environ.setdefault("ACADOS_SOURCE_DIR", str(root))
     os.environ.setdefault("ACADOS_PYTHON_INTERFACE_PATH", str(root.parent / "acados_template"))
