@@ -36,19 +36,7 @@ def cost_terms(states: np.ndarray, dt: float, road, p_coll: np.ndarray, weights:
     acc = np.diff(states[..., 2], axis=-1) / dt  # (C, N)
     a_bar = np.where(acc < 0, params.a_max, available_acceleration(states[:, :-1, 2], params))
     jerk = np.diff(acc, axis=-1) / dt
-    # road: every footprint corner inside the road bounds (plus a margin); the corners are
-    # projected onto the path themselves (deriving them from the rear axle's path coordinates
-    # let the inner corners cut tight turns)
-    th = x[..., 4]
-    c, sn = np.cos(th), np.sin(th)
-    front = params.rear_axle_to_center + 0.5 * params.length
-    rear = params.rear_axle_to_center - 0.5 * params.length
-    half = 0.5 * params.width
-    corners = np.stack([x[..., :2] + np.stack([lon * c - lat * sn, lon * sn + lat * c], -1)
-                        for lon, lat in ((front, half), (front, -half), (rear, half), (rear, -half))])
-    s_c, d_c = road.project(corners)  # (4, C, N)
-    lo, hi = road.lateral_bounds(s_c, margin=w.road_margin)
-    excess = (np.maximum(lo - d_c, 0.0) + np.maximum(d_c - hi, 0.0)).max(axis=0)
+    excess = road_excess(states, road, w.road_margin, params)
     terms = {
         "velocity": w.velocity * dt * np.sum(dv**2, -1) + w.velocity_terminal * dv[:, -1] ** 2,
         "acceleration": w.acceleration * dt * np.sum((acc / a_bar) ** 2, -1),
@@ -61,3 +49,31 @@ def cost_terms(states: np.ndarray, dt: float, road, p_coll: np.ndarray, weights:
     terms["total"] = sum(terms.values())
     terms["off_road"] = np.max(excess, -1) > 0.0  # not a cost: which candidates leave the road
     return terms
+
+
+def road_excess(states: np.ndarray, road, margin: float = 0.1, params: VehicleParams = BMW_320I) -> np.ndarray:
+    """Largest distance [m] by which a footprint corner leaves the road bounds, per step.
+
+    The four corners are projected onto the path themselves (deriving them from the rear axle's
+    path coordinates let the inner corners cut tight turns).
+
+    Parameters
+    ----------
+    states : (C, N + 1, 5); the current state (index 0) is not checked
+    margin : kept from the bounds [m]
+
+    Returns
+    -------
+    (C, N) [m], 0 where every corner is inside
+    """
+    x = states[:, 1:]
+    th = x[..., 4]
+    c, sn = np.cos(th), np.sin(th)
+    front = params.rear_axle_to_center + 0.5 * params.length
+    rear = params.rear_axle_to_center - 0.5 * params.length
+    half = 0.5 * params.width
+    corners = np.stack([x[..., :2] + np.stack([lon * c - lat * sn, lon * sn + lat * c], -1)
+                        for lon, lat in ((front, half), (front, -half), (rear, half), (rear, -half))])
+    s_c, d_c = road.project(corners)  # (4, C, N)
+    lo, hi = road.lateral_bounds(s_c, margin=margin)
+    return (np.maximum(lo - d_c, 0.0) + np.maximum(d_c - hi, 0.0)).max(axis=0)

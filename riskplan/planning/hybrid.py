@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from riskplan.planning.config import HybridConfig
-from riskplan.planning.cost import cost_terms
+from riskplan.planning.cost import cost_terms, road_excess
 from riskplan.planning.fallback import braking_trajectory
 from riskplan.planning.refine import build_refiner, controls_from_states
 from riskplan.planning.registry import register
@@ -116,7 +116,7 @@ class HybridPlanner:
             res = self.refiner.refine(ego, states[idx])
             if res.success and not terms["off_road"][idx]:
                 # the refined trajectory must stay on the road where its primitive did
-                if cost_terms(res.states[None], obs.dt, road, p_traj[idx:idx + 1], cfg.cost, p)["off_road"][0]:
+                if road_excess(res.states[None], road, cfg.cost.road_margin, p).max() > 0.0:
                     failures += 1
                     status = "refined trajectory leaves the road"
                     continue
