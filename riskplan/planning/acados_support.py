@@ -158,7 +158,7 @@ class StageIO:
     """
 
     def __init__(self, solver) -> None:
-        from ctypes import POINTER, c_char_p, c_double, c_int, c_void_p
+        from ctypes import c_char_p, c_int, c_void_p
 
         self._s = solver
         lib = solver.shared_lib
@@ -171,7 +171,6 @@ class StageIO:
         self._con_set.argtypes = sig
         self._out_get = lib.ocp_nlp_out_get
         self._out_get.argtypes = sig
-        self._ptr = POINTER(c_double)
 
     def _p(self, arr):
         return arr.ctypes.data

@@ -127,7 +127,7 @@ class MpcOnlyPlanner:
 
     def _stage_params(self, states: np.ndarray, road) -> np.ndarray:
         s, _ = road.project(states[:, :2])
-        ref, th = road.pose_at(s)
+        ref, _ = road.pose_at(s)
         th = states[0, 4] + np.angle(np.exp(1j * (road.heading_at(s) - states[0, 4])))
         lo, hi = road.lateral_bounds(s)
         out = np.zeros((len(states), N_PARAM))

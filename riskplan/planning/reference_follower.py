@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from riskplan.planning.tracking import longitudinal_room, pure_pursuit_steering_rate
 from riskplan.types import Observation, PlanResult, Trajectory
 from riskplan.vehicle.limits import available_acceleration
 from riskplan.vehicle.model import rk4_step
@@ -86,22 +87,14 @@ class ReferenceFollower:
     def _control(self, state: np.ndarray, gap: float, v_lead: float) -> np.ndarray:
         cfg, p = self.config, self.params
         road = self._road
-        x, y, v, delta, theta = state
+        v = state[2]
         s_ego = float(road.project(state[None, :2])[0][0])
         v0 = max(float(road.velocity_at(s_ego)), 0.1)
         s_star = cfg.gap_min + v * cfg.headway + v * (v - v_lead) / (2.0 * math.sqrt(cfg.a_comfort * cfg.b_comfort))
         a = cfg.a_comfort * (1.0 - (v / v0) ** 4 - (max(s_star, 0.0) / max(gap, 0.1)) ** 2)
-        lookahead = cfg.lookahead_min + cfg.lookahead_gain * v
-        target, _ = road.pose_at(s_ego + lookahead)
-        alpha = math.atan2(target[1] - y, target[0] - x) - theta
-        delta_des = math.atan2(2.0 * p.wheelbase * math.sin(alpha), lookahead)
-        tan_lim = cfg.lat_acc_fraction * p.a_lat_max * p.wheelbase / max(v * v, 1e-6)
-        delta_lim = min(p.delta_max, math.atan(tan_lim))
-        delta_des = float(np.clip(delta_des, -delta_lim, delta_lim))
-        v_delta = float(np.clip((delta_des - delta) / cfg.steer_response, -p.v_delta_max, p.v_delta_max))
-        # stay inside the combined-acceleration ellipse with the lateral load of this state
-        lat = (v * v * math.tan(delta) / p.wheelbase / p.a_lat_max) ** 2
-        room = math.sqrt(max(0.0, 1.0 - lat)) * 0.999
+        v_delta = pure_pursuit_steering_rate(state, road, s_ego, cfg.lookahead_min, cfg.lookahead_gain,
+                                             cfg.lat_acc_fraction, cfg.steer_response, p)
+        room = longitudinal_room(state, p)
         a = float(np.clip(a, -p.a_max * room, float(available_acceleration(v, p)) * room))
         return np.array([a, v_delta])
 
