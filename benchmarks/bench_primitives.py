@@ -48,8 +48,7 @@ def bench_inference(model, repeats: int, sizes=(1, 10, 100, 500, 1000, 2000, 500
             warnings.simplefilter("ignore")
             t_full = _median_time(lambda q=q: model.predict(q), repeats)
         t_lean = _median_time(lambda qe=qe: model.predict_start_frame_f32(qe), repeats)
-        k = model.net.cfg.n_kernels
-        gflop = 2 * n * k * (5 + model.net.n_out) / 1e9
+        gflop = n * model.net.flops_per_query() / 1e9
         rows.append(dict(batch=n, predict_ms=1e3 * t_full, lean_ms=1e3 * t_lean,
                          us_per_query=1e6 * t_full / n, gflop=gflop, gflops_lean=gflop / t_lean))
     return rows

@@ -1,10 +1,11 @@
 """Benchmark of the collision-probability kernels on a planning-cycle batch (one core).
 
-Run:  NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_risk.py [--repeats 7]
+Run:  .venv/bin/python benchmarks/bench_risk.py [--repeats 7]
 
-Writes benchmarks/results/risk.md (a markdown section) and prints it. The process pins itself to
-one CPU. Both wall-clock and thread CPU time are reported (medians over repeats): the machine may
-run other work in the background, and CPU time is the less disturbed of the two figures.
+Writes benchmarks/results/risk.md (a markdown section) and prints it. The threaded row runs first,
+on all CPUs; then the process pins itself to one CPU for the single-threaded rows. Both wall-clock
+and CPU time are reported (medians over repeats): the machine may run other work in the
+background, and CPU time is the less disturbed of the two figures.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import subprocess
 import time
 from pathlib import Path
 
-for _v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import numpy as np  # noqa: E402
@@ -81,13 +82,13 @@ def near_scene(n: int = 60000, seed: int = 1, sig_lo: float = 0.3, sig_hi: float
             0.5 * cov, OBS_SIZE)
 
 
-def timed(fn, repeats: int):
+def timed(fn, repeats: int, clock=time.thread_time):
     fn()  # warm-up (numba compile / cache load)
     wall, cpu = [], []
     for _ in range(repeats):
-        w0, c0 = time.perf_counter(), time.thread_time()
+        w0, c0 = time.perf_counter(), clock()
         out = fn()
-        cpu.append(time.thread_time() - c0)
+        cpu.append(clock() - c0)
         wall.append(time.perf_counter() - w0)
     return out, float(np.median(wall)), float(np.median(cpu))
 
@@ -116,16 +117,13 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "risk.md")
     args = ap.parse_args()
     info_before = machine()
-    try:
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
-    except (AttributeError, OSError):
-        pass
     r = args.repeats
     rows = []
     cpu_of: dict[str, float] = {}
+    wall_of: dict[str, float] = {}
 
-    def row(name, batch, fn, ref=None, reps=r, note=""):
-        out, wall, cpu = timed(fn, reps)
+    def row(name, batch, fn, ref=None, reps=r, note="", clock=time.thread_time):
+        out, wall, cpu = timed(fn, reps, clock)
         n = out.size
         err = ""
         if ref is not None:
@@ -135,14 +133,33 @@ def main() -> None:
         else:
             err = "(reference) | | "
         cpu_of[f"{name} / {batch}"] = cpu
+        wall_of[f"{name} / {batch}"] = wall
         rows.append(f"| {name} | {batch} | {n} | {1e3 * wall:.1f} | {1e3 * cpu:.1f} | {n / cpu:.3g} | {err} | {note} |")
         return out
 
     scene = planning_scene()
-    exact = row("exact, raw (every pair)", "planning", lambda: collision_probability(*scene, prune=False,
-                                                                                      validate=False))
+    # precise reference first (single-threaded, not timed against the others), then the threaded
+    # row while the process may still use every CPU, then pin to one CPU
+    exact = collision_probability(*scene, prune=False, validate=False, prune_tol=1e-15)
+    n_cpu = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    thr = max(2, n_cpu)
+    row(f"exact, pruned, {thr} threads", "planning",
+        lambda: collision_probability(*scene, validate=False, threads=thr), ref=exact,
+        note=f"CPU = process time of all {thr} threads", clock=time.process_time)
+    try:
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
+    except (AttributeError, OSError):
+        pass
+    row("exact, raw, precise rules", "planning",
+        lambda: collision_probability(*scene, prune=False, validate=False, prune_tol=1e-15), ref=exact,
+        note="prune_tol 1e-15 (reference of the errors)")
+    row("exact, raw (every pair)", "planning", lambda: collision_probability(*scene, prune=False, validate=False),
+        ref=exact, note="default budget 1e-12")
     pr = row("exact, pruned (default)", "planning", lambda: collision_probability(*scene, validate=False),
-             ref=exact, note="bound < 1e-15 -> 0")
+             ref=exact, note="budget 1e-12: bound < 1e-12 -> 0")
+    row("exact, pruned, precise rules", "planning",
+        lambda: collision_probability(*scene, validate=False, prune_tol=1e-15), ref=exact,
+        note="prune_tol 1e-15 (the default before 2026-12-13)")
     row("exact, pruned + validate", "planning", lambda: collision_probability(*scene), ref=exact)
     row("Mahalanobis approx.", "planning", lambda: mahalanobis_probability(*scene, validate=False), ref=exact)
     row("Gauss-Legendre 21 (published)", "planning",
@@ -150,22 +167,24 @@ def main() -> None:
     near_frac = float((pr > 0).mean())
 
     scene2 = planning_scene(obs_var_max=0.5)
-    ex2 = row("exact, raw", "planning, obs cov <= 0.5 m^2", lambda: collision_probability(*scene2, prune=False,
-                                                                                         validate=False))
+    ex2 = row("exact, raw, precise rules", "planning, obs cov <= 0.5 m^2",
+              lambda: collision_probability(*scene2, prune=False, validate=False, prune_tol=1e-15))
     pr2 = row("exact, pruned", "planning, obs cov <= 0.5 m^2",
               lambda: collision_probability(*scene2, validate=False), ref=ex2)
     near_frac2 = float((pr2 > 0).mean())
 
     ns = near_scene()
-    exn = row("exact (no pair prunable)", "near pairs, sigma 0.3-1.5 m",
-              lambda: collision_probability(*ns, validate=False))
+    exn = collision_probability(*ns, validate=False, prune_tol=1e-15)
+    row("exact (no pair prunable)", "near pairs, sigma 0.3-1.5 m",
+        lambda: collision_probability(*ns, validate=False), ref=exn)
     row("Mahalanobis approx.", "near pairs, sigma 0.3-1.5 m", lambda: mahalanobis_probability(*ns, validate=False),
         ref=exn)
     row("Gauss-Legendre 21 (published)", "near pairs, sigma 0.3-1.5 m",
         lambda: gauss_legendre_probability(*ns, validate=False), ref=exn)
     ns2 = near_scene(seed=2, sig_lo=0.05, sig_hi=0.2)
-    exs = row("exact (no pair prunable)", "near pairs, sigma 0.05-0.2 m",
-              lambda: collision_probability(*ns2, validate=False))
+    exs = collision_probability(*ns2, validate=False, prune_tol=1e-15)
+    row("exact (no pair prunable)", "near pairs, sigma 0.05-0.2 m",
+        lambda: collision_probability(*ns2, validate=False), ref=exs)
     row("Mahalanobis approx.", "near pairs, sigma 0.05-0.2 m",
         lambda: mahalanobis_probability(*ns2, validate=False), ref=exs)
     row("Gauss-Legendre 21 (published)", "near pairs, sigma 0.05-0.2 m",
@@ -176,8 +195,8 @@ def main() -> None:
     lines = [
         "## Collision probability (riskplan.risk)",
         "",
-        f"Command: `NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_risk.py "
-        f"--repeats {r}` (pinned to one CPU; single-threaded numba kernels)",
+        f"Command: `.venv/bin/python benchmarks/bench_risk.py --repeats {r}` (threaded row on all CPUs, "
+        "the others pinned to one CPU, single-threaded numba kernels)",
         "",
         f"Machine: {info_before['model']}, nproc {info_before['nproc']}, Python {info_before['python']}; "
         f"date {date}.",
@@ -191,25 +210,29 @@ def main() -> None:
         "growing to 2 I m^2 (x1-2 along track) over 3 s, ego 0.05-0.2 I m^2. "
         f"Pairs left after pruning: {100 * near_frac:.1f} % (with obstacle covariance <= 0.5 m^2: "
         f"{100 * near_frac2:.1f} %).",
-        "Errors are against the exact raw result of the same batch (for approximations: clipped to [0, 1]; "
-        "'outside' counts raw values outside [-1e-12, 1 + 1e-12]).",
+        "Errors are against the exact raw result of the same batch with the precise rules (prune_tol 1e-15; "
+        "for approximations: clipped to [0, 1]; 'outside' counts raw values outside [-1e-12, 1 + 1e-12]). "
+        "Default error budget `prune_tol = 1e-12`: pairs whose rigorous bound is below it are 0, Owen's T "
+        "rules accurate to 1e-14 per evaluation, edge terms bounded below 1e-12/64 skipped.",
         "",
         "| method | batch | pairs | wall [ms] | CPU [ms] | pairs/s (CPU) | max abs error | "
         "share > 1e-3 | outside [0,1] | note |",
         "|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
-        "Summary against the issue's floors (CPU time, one core):",
+        "Summary against the issue's floors (CPU time, one core, unless stated):",
         f"- raw exact throughput {600000 / cpu_of['exact, raw (every pair) / planning']:.3g} /s "
-        "(floor 5e5 /s).",
-        f"- pruned planning batch {1e3 * cpu_of['exact, pruned (default) / planning']:.1f} ms "
-        f"(target < 50 ms; {1e3 * cpu_of['exact, pruned / planning, obs cov <= 0.5 m^2']:.1f} ms with obstacle "
-        "covariance <= 0.5 m^2). Its cost is dominated by the pairs the bound cannot prune: "
+        f"({600000 / cpu_of['exact, raw, precise rules / planning']:.3g} /s with the precise rules; floor 5e5 /s).",
+        f"- pruned planning batch {1e3 * cpu_of['exact, pruned (default) / planning']:.1f} ms on one core "
+        f"(target < 50 ms; precise rules {1e3 * cpu_of['exact, pruned, precise rules / planning']:.1f} ms; "
+        f"{1e3 * cpu_of['exact, pruned / planning, obs cov <= 0.5 m^2']:.1f} ms with obstacle "
+        f"covariance <= 0.5 m^2); {1e3 * wall_of[f'exact, pruned, {thr} threads / planning']:.1f} ms wall with "
+        f"{thr} threads. Its cost is dominated by the pairs the bound cannot prune: "
         f"{1e6 * cpu_of['exact (no pair prunable) / near pairs, sigma 0.3-1.5 m'] / 60000:.2f} us per close pair "
         "(sigma 0.3-1.5 m), about 6 edges per pair within reach of the mean, two Owen's T evaluations "
-        "(4-16 Gauss-Legendre nodes each) per edge.",
+        "(4-11 Gauss-Legendre nodes each) and about three erfc calls per edge.",
         "- In 'raw' mode every pair gets its Minkowski sum, Cholesky factor and all edges; only edge terms "
-        "whose rigorous bound is below 1e-18 (whitened distance of the edge segment > 9.05) are skipped.",
+        "below the budget's edge cut are skipped (1e-12/64 by default, 1e-18 with the precise rules).",
         "",
     ]
     text = "\n".join(lines)

@@ -18,7 +18,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--epochs", type=int, default=2000, help="AdamW epoch limit (default 2000)")
     p.add_argument("--batch-size", type=int, default=None, help="AdamW batch size")
     p.add_argument("--lr", type=float, default=None, help="AdamW peak learning rate")
-    p.add_argument("--kernels", type=int, default=1024, help="number of kernels K (default 1024)")
+    p.add_argument("--kernels", type=int, default=2048, help="number of kernels K (default 2048)")
+    p.add_argument("--rank", type=int, default=64,
+                   help="rank of the factorised output layer (default 64; 0: full W as in the paper)")
     p.add_argument("--no-mirror", action="store_true", help="do not add mirror images")
     p.add_argument("--max-shards", type=int, default=None, help="use only the first shards")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
@@ -36,8 +38,8 @@ def _log(msg: str) -> None:
 def _train(args: argparse.Namespace) -> int:
     from riskplan.cli import UserError
 
-    if args.minutes < 0 or args.epochs < 0 or args.kernels <= 0 or args.threads <= 0:
-        raise UserError("--minutes, --epochs must be >= 0 and --kernels, --threads positive")
+    if args.minutes < 0 or args.epochs < 0 or args.kernels <= 0 or args.threads <= 0 or args.rank < 0:
+        raise UserError("--minutes, --epochs, --rank must be >= 0 and --kernels, --threads positive")
     from dataclasses import replace
 
     from riskplan.primitives.dataset import load_dataset
@@ -66,7 +68,7 @@ def _train(args: argparse.Namespace) -> int:
             raise UserError(str(exc)) from exc
         init = init_model.net
         _log(f"continuing from {args.init}")
-    res = train_and_save(data, args.out, cfg, NetworkConfig(n_kernels=args.kernels), str(args.data),
+    res = train_and_save(data, args.out, cfg, NetworkConfig(n_kernels=args.kernels, rank=args.rank), str(args.data),
                          log=_log, progress=not args.no_progress, init=init,
                          init_meta=init_model.meta if args.init else None)
     print(json.dumps(res["metrics"]["network"]))

@@ -190,7 +190,7 @@ def load_model(path: str | Path | None = None) -> MPRBFNModel:
     blob = torch.load(path, map_location="cpu", weights_only=False)
     if blob.get("kind") != "MP-RBFN" or blob.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not an MP-RBFN checkpoint of format {CHECKPOINT_FORMAT}")
-    net = MPRBFN(NetworkConfig(**blob["network_config"]))
+    net = MPRBFN(NetworkConfig.from_dict(blob["network_config"]))
     net.load_state_dict(blob["state_dict"])
     meta = {k: v for k, v in blob.items() if k not in ("state_dict",)}
     return MPRBFNModel(net, Domain.from_dict(blob["domain"]), meta)

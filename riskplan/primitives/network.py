@@ -4,7 +4,11 @@
 ``z = Z q_n``: a latent linear projection of the normalised query ``q_n``, K Gaussian kernels
 with learned centres ``c`` and shape factors ``eps`` (one per latent unit, as the MP-RBFN
 reference), a linear output layer ``W`` (plus a bias, which the ridge initialisation gets for
-free) and a per-output scale ``S`` (the residual's standard deviation). The network learns the
+free) and a per-output scale ``S`` (the residual's standard deviation). The output layer may be
+factorised, ``W = U V`` with ``U`` (K, r) and ``V`` (r, 155): the normalised residual trajectories
+have a low effective rank (rank 48 leaves 1.4e-5 of their variance unexplained), so K = 2048 kernels
+with a rank-64 output cost about the same per query as K = 1024 with a full ``W`` while halving
+the loss (measured, BENCHMARKS.md); ``rank = 0`` is the paper's full output layer. The network learns the
 residual to an analytic baseline, the cubic Hermite curve through the boundary poses travelled
 with the minimum-jerk distance profile (:func:`riskplan.primitives.polynomial.hermite_baseline`;
 the reference uses linear ramps, which are about twice as far from the OCP solutions).
@@ -43,7 +47,10 @@ class NetworkConfig:
     Attributes
     ----------
     n_kernels : int
-        K, number of Gaussian kernels / latent units (paper and reference: 1024).
+        K, number of Gaussian kernels / latent units (paper and reference: 1024; 2048 here, with
+        a factorised output layer of the same inference cost, see ``rank``).
+    rank : int
+        Rank r of the factorised output layer ``W = U V`` (0: the paper's full ``W`` (K, 155)).
     horizon : float
         T [s] (paper: 3 s).
     n_steps : int
@@ -56,15 +63,29 @@ class NetworkConfig:
         Speed limit [m/s] of the baseline (paper table).
     """
 
-    n_kernels: int = 1024
+    n_kernels: int = 2048
+    rank: int = 64
     horizon: float = 3.0
     n_steps: int = 30
     wheelbase: float = 2.5788
     delta_max: float = 0.910
     v_max: float = 28.0
 
+    def __post_init__(self) -> None:
+        n_out = (self.n_steps + 1) * N_STATE
+        if self.n_kernels <= 0 or not 0 <= self.rank <= n_out:
+            raise ValueError(f"n_kernels must be positive and 0 <= rank <= {n_out}, "
+                             f"got n_kernels={self.n_kernels}, rank={self.rank}")
+
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> NetworkConfig:
+        """Inverse of :meth:`to_dict`; checkpoints written before ``rank`` existed have a full W."""
+        d = dict(d)
+        d.setdefault("rank", 0)
+        return cls(**d)
 
 
 def baseline_components(qe: torch.Tensor, bv: torch.Tensor, bl: torch.Tensor, wheelbase: float,
@@ -147,7 +168,11 @@ class MPRBFN(nn.Module):
         self.Z = nn.Parameter(torch.randn(k, N_IN) / np.sqrt(N_IN))
         self.c = nn.Parameter(torch.zeros(k))
         self.eps = nn.Parameter(torch.ones(k))
-        self.W = nn.Parameter(torch.zeros(k, n_out))
+        if cfg.rank:
+            self.U = nn.Parameter(torch.zeros(k, cfg.rank))
+            self.V = nn.Parameter(torch.zeros(cfg.rank, n_out))
+        else:
+            self.W = nn.Parameter(torch.zeros(k, n_out))
         self.b = nn.Parameter(torch.zeros(n_out))
         self.register_buffer("in_mean", torch.zeros(N_IN))
         self.register_buffer("in_std", torch.ones(N_IN))
@@ -158,7 +183,18 @@ class MPRBFN(nn.Module):
 
     @property
     def n_out(self) -> int:
-        return self.W.shape[1]
+        return self.b.shape[0]
+
+    def head(self, phi: torch.Tensor) -> torch.Tensor:
+        """Output layer on kernel activations: (B, K) -> (B, n_out) normalised residual."""
+        if self.cfg.rank:
+            return torch.addmm(self.b, phi @ self.U, self.V)
+        return torch.addmm(self.b, phi, self.W)
+
+    def flops_per_query(self) -> int:
+        """Floating-point operations of the two matrix products for one query."""
+        k, r = self.cfg.n_kernels, self.cfg.rank
+        return 2 * (k * N_IN + (k * r + r * self.n_out if r else k * self.n_out))
 
     def baseline(self, qe: torch.Tensor) -> torch.Tensor:
         """(B, 5) start-frame queries -> (B, N + 1, 5) Hermite baseline."""
@@ -174,7 +210,7 @@ class MPRBFN(nn.Module):
 
     def residual(self, qe: torch.Tensor) -> torch.Tensor:
         """Network part (B, N + 1, 5) in physical units."""
-        out = (self.features(qe) @ self.W + self.b) * self.out_scale
+        out = self.head(self.features(qe)) * self.out_scale
         return out.view(-1, self.cfg.n_steps + 1, N_STATE)
 
     def forward(self, qe: torch.Tensor) -> torch.Tensor:
@@ -184,8 +220,8 @@ class MPRBFN(nn.Module):
 
 class FusedMPRBFN:
     """Inference-only form of :class:`MPRBFN`: normalisation, Z, c and eps fused into one affine
-    map ``r = qe A + a`` (so ``phi = exp(-r^2)``), the output scale folded into ``W`` and ``b``
-    whose columns are reordered state-major (5 blocks of N + 1) so that the baseline is added
+    map ``r = qe A + a`` (so ``phi = exp(-r^2)``), the output scale folded into ``W`` (or ``V``)
+    and ``b`` whose columns are reordered state-major (5 blocks of N + 1) so that the baseline is added
     block by block; float32, no autograd.
     """
 
@@ -195,7 +231,8 @@ class FusedMPRBFN:
             Zs = net.Z / net.in_std[None, :]                                   # (K, 5)
             self.A = (Zs.T * net.eps[None, :]).contiguous().float()           # (5, K)
             self.a = (net.eps * (-(net.in_mean @ Zs.T) - net.c)).contiguous().float()  # (K,)
-            W = net.W * net.out_scale[None, :]
+            self.U = net.U.contiguous().float() if net.cfg.rank else None
+            W = (net.V if net.cfg.rank else net.W) * net.out_scale[None, :]
             k = W.shape[0]
             self.W = W.view(k, n1, N_STATE).permute(0, 2, 1).reshape(k, -1).contiguous().float()
             self.b = (net.b * net.out_scale).view(n1, N_STATE).T.reshape(-1).contiguous().float()
@@ -207,6 +244,8 @@ class FusedMPRBFN:
         """(B, 5) float32 -> (B, 5, N + 1) float32, states [x, y, v, delta, theta] major."""
         r = torch.addmm(self.a, qe, self.A)
         r.square_().neg_().clamp_(min=-EXP_FLOOR).exp_()
+        if self.U is not None:
+            r = r @ self.U
         out = torch.addmm(self.b, r, self.W).view(-1, N_STATE, self.n1)
         comps = baseline_components(qe, self.bv, self.bl, self.cfg.wheelbase, self.cfg.delta_max,
                                     self.cfg.v_max)

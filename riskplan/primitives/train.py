@@ -104,18 +104,25 @@ def init_kernels(net: MPRBFN, qe: torch.Tensor, eps_scale: float, gen: torch.Gen
 
 def ridge_fit(net: MPRBFN, qe: torch.Tensor, R: torch.Tensor, lam: float, batch: int = 16384,
               log: Callable[[str], None] | None = None) -> None:
-    """Solve the output layer (W, b) by ridge regression for the current Z, c, eps.
+    """Solve the output layer by ridge regression for the current Z, c, eps.
+
+    The full ``(W, b)`` is the exact ridge solution. For a factorised layer (``rank`` r > 0)
+    ``V`` is the r leading principal directions of the normalised residual (accumulated in the
+    same pass), ``U = W V^T`` and ``b`` stays the full bias: the low-rank layer is the ridge
+    solution projected on the residual's principal subspace.
 
     Parameters
     ----------
     qe : (M, 5) start-frame queries; R : (M, n_out) residual targets in physical units
     lam : regularisation relative to the mean diagonal of Phi^T Phi
     """
-    k = net.cfg.n_kernels
+    k, rank = net.cfg.n_kernels, net.cfg.rank
     scale = net.out_scale.clone()
     live = scale > 0
     G = torch.zeros(k + 1, k + 1, dtype=torch.float64)
     B = torch.zeros(k + 1, R.shape[1], dtype=torch.float64)
+    C = torch.zeros(R.shape[1], R.shape[1], dtype=torch.float64)
+    S = torch.zeros(R.shape[1], dtype=torch.float64)
     t0 = time.perf_counter()
     with torch.no_grad():
         for sl in _batches(len(qe), batch):
@@ -124,13 +131,26 @@ def ridge_fit(net: MPRBFN, qe: torch.Tensor, R: torch.Tensor, lam: float, batch:
             Rn = torch.where(live, R[sl] / torch.where(live, scale, 1.0), 0.0)
             G += (phi.T @ phi).double()
             B += (phi.T @ Rn).double()
+            if rank:
+                Rd = Rn.double()
+                C += Rd.T @ Rd
+                S += Rd.sum(0)
         reg = lam * G.diagonal().mean()
         G += reg * torch.eye(k + 1, dtype=torch.float64)
         sol = torch.linalg.solve(G, B)
-        net.W.copy_(sol[:k].float())
+        if rank:
+            mean = S / len(qe)
+            cov = C / len(qe) - torch.outer(mean, mean)
+            _, vec = torch.linalg.eigh(cov)                     # ascending eigenvalues
+            V = vec[:, -rank:].flip(1).T                        # (r, n_out), orthonormal rows
+            net.U.copy_((sol[:k] @ V.T).float())
+            net.V.copy_(V.float())
+        else:
+            net.W.copy_(sol[:k].float())
         net.b.copy_(sol[k].float())
     if log:
-        log(f"ridge: {len(qe)} samples, K={k}, lambda={lam:g}, {time.perf_counter() - t0:.1f} s")
+        log(f"ridge: {len(qe)} samples, K={k}, rank={rank or 'full'}, lambda={lam:g}, "
+            f"{time.perf_counter() - t0:.1f} s")
 
 
 def weighted_mse(net: MPRBFN, qe: torch.Tensor, R: torch.Tensor, w: torch.Tensor,
@@ -139,7 +159,7 @@ def weighted_mse(net: MPRBFN, qe: torch.Tensor, R: torch.Tensor, w: torch.Tensor
     tot = 0.0
     with torch.no_grad():
         for sl in _batches(len(qe), batch):
-            pred = (net.features(qe[sl]) @ net.W + net.b) * net.out_scale
+            pred = net.head(net.features(qe[sl])) * net.out_scale
             tot += float((((pred - R[sl]) ** 2) * w).sum())
     return tot / max(len(qe), 1)
 
@@ -155,7 +175,7 @@ def fit_adamw(net: MPRBFN, qe: torch.Tensor, R: torch.Tensor, qv: torch.Tensor, 
     is left at the parameters with the best validation loss.
     """
     w = loss_weights(net.cfg.n_steps + 1)
-    params = [net.Z, net.c, net.eps, net.W, net.b]
+    params = list(net.parameters())
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     n = len(qe)
@@ -190,7 +210,7 @@ def fit_adamw(net: MPRBFN, qe: torch.Tensor, R: torch.Tensor, qv: torch.Tensor, 
             for g in opt.param_groups:
                 g["lr"] = lr
             idx = perm[i * cfg.batch_size:(i + 1) * cfg.batch_size]
-            pred = (net.features(qe[idx]) @ net.W + net.b) * net.out_scale
+            pred = net.head(net.features(qe[idx])) * net.out_scale
             loss = (((pred - R[idx]) ** 2) * w).sum(1).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -202,7 +222,7 @@ def fit_adamw(net: MPRBFN, qe: torch.Tensor, R: torch.Tensor, qv: torch.Tensor, 
             step += 1
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(epoch=epoch, loss=f"{run / cnt:.5g}", lr=f"{lr:.2e}")
+                bar.set_postfix(epoch=epoch, loss=f"{run / cnt:.5g}", lr=f"{lr:.2e}", refresh=False)
             if total_steps is not None and step >= total_steps:
                 break
         epoch += 1

@@ -2,25 +2,62 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .footprint import rectangle_polygon
-from .kernel import METHOD_EXACT, pair_kernel
+from .kernel import METHOD_EXACT, pair_kernel, pair_kernel_threads
+from .owens_t import D2_CUT, NODES_FAST, NODES_PRECISE
 from .prepare import pair_layout, prune_sigmas, side_table
 from .validate import as_array, check_size
 
 __all__ = ["collision_probability", "collision_probability_polygon", "DEFAULT_PRUNE_TOL"]
 
-#: Pairs whose rigorous upper bound is below this are set to 0 without evaluation.
-DEFAULT_PRUNE_TOL = 1e-15
+#: Absolute error budget per pair: pairs whose rigorous upper bound is below it are set to 0
+#: without evaluation, and the evaluation itself is accurate to a small fraction of it. 1e-12 is
+#: 100x below the accuracy the tests demand of the closed form (1e-10) and ten orders of magnitude
+#: below the planner's risk threshold (0.01, paper); ``prune_tol < 1e-13`` selects the precise
+#: Owen's T rules (error ~1e-15 and below).
+DEFAULT_PRUNE_TOL = 1e-12
+#: Budgets at or above this use the fast Owen's T rules (:data:`riskplan.risk.owens_t.NODES_FAST`).
+FAST_RULES_MIN_TOL = 1e-13
 
 
-def _run(method: int, ego, obs, prune: bool, prune_tol: float) -> np.ndarray:
+def error_budget(prune_tol: float) -> tuple[np.ndarray, float]:
+    """Owen's T node table and edge cut ``d^2`` of a pair error budget ``prune_tol``.
+
+    Fast rules (absolute error <= 1e-14 per Owen's T evaluation, at most 16 per pair) for budgets
+    >= :data:`FAST_RULES_MIN_TOL`; edges whose term is bounded by ``exp(-d^2/2)/2 <= prune_tol/64``
+    (``d`` the whitened distance of the edge segment) are skipped. Smaller budgets: the precise
+    rules and the fixed cut 82 (terms < 1e-18).
+    """
+    if prune_tol >= FAST_RULES_MIN_TOL:
+        return NODES_FAST, min(D2_CUT, 2.0 * math.log(32.0 / prune_tol))
+    return NODES_PRECISE, D2_CUT
+
+
+def _run(method: int, ego, obs, prune: bool, prune_tol: float, threads: int = 1) -> np.ndarray:
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ValueError(f"threads: expected a positive integer, got {threads!r}")
     shape, shp, est, ost = pair_layout(ego, obs)
-    x = prune_sigmas(prune_tol) if prune else 0.0
+    x = prune_sigmas(prune_tol)
+    tab, d2_cut = error_budget(prune_tol)
     out = np.empty(int(np.prod(shape)))
-    pair_kernel(method, shp, est, ost, ego.xy, ego.cov, ego.vx, ego.vy, ego.rad,
-                obs.xy, obs.cov, obs.vx, obs.vy, obs.rad, bool(prune), x * x, out)
+    args = (method, shp, est, ost, ego.xy, ego.cov, ego.vx, ego.vy, ego.rad,
+            obs.xy, obs.cov, obs.vx, obs.vy, obs.rad, bool(prune), x * x, tab, d2_cut, out)
+    if threads == 1 or out.size < 4096:
+        pair_kernel(*args)
+    else:
+        import numba
+
+        n = min(int(threads), numba.config.NUMBA_NUM_THREADS)
+        before = numba.get_num_threads()
+        numba.set_num_threads(n)
+        try:
+            pair_kernel_threads(4 * n, *args)      # 4 chunks per thread balance uneven pruning
+        finally:
+            numba.set_num_threads(before)
     return out.reshape(shape)
 
 
@@ -28,7 +65,7 @@ def collision_probability_polygon(
     ego_xy: np.ndarray, ego_heading: np.ndarray, ego_cov: np.ndarray, ego_polygon: np.ndarray,
     obs_xy: np.ndarray, obs_heading: np.ndarray, obs_cov: np.ndarray, obs_polygon: np.ndarray,
     *, validate: bool = True, prune: bool = True, prune_tol: float = DEFAULT_PRUNE_TOL,
-    _method: int = METHOD_EXACT,
+    threads: int = 1, _method: int = METHOD_EXACT,
 ) -> np.ndarray:
     """Probability that two convex footprints with Gaussian reference positions overlap.
 
@@ -37,7 +74,9 @@ def collision_probability_polygon(
     ``mu = obs_xy - ego_xy``, ``S = ego_cov + obs_cov``, the result is ``P(r in C)`` for the
     collision region ``C = R(ego_heading) E (+) (-R(obs_heading) O)`` (see
     :mod:`riskplan.risk.minkowski`), evaluated in closed form with Owen's T function
-    (:mod:`riskplan.risk.polymass`); absolute error ~1e-15 or better.
+    (:mod:`riskplan.risk.polymass`). Absolute error at most ``prune_tol`` (default 1e-12) for
+    pruned pairs and a small fraction of it for evaluated ones (measured <= 1e-13; ~1e-15 with
+    ``prune_tol < 1e-13``, which selects the precise Owen's T rules).
 
     Parameters
     ----------
@@ -53,7 +92,10 @@ def collision_probability_polygon(
         with ``R = R_E + R_O`` (largest vertex distances from the reference points; ``R`` bounds the
         circumradius of ``C`` about the origin) and ``sigma_mu^2 = u^T S u``, ``u = mu/|mu|``
         (``sigma_mu^2 <= lambda_max(S)``, so this is at least as tight as the ``lambda_max`` form).
-    prune_tol : the pruning threshold (default 1e-15).
+    prune_tol : the absolute error budget per pair (default 1e-12): the pruning threshold, and
+        it sets the accuracy of the evaluation (:func:`error_budget`), also with ``prune=False``.
+    threads : numba threads for the pair loop (default 1; capped at ``NUMBA_NUM_THREADS``). The
+        result does not depend on it.
 
     Returns
     -------
@@ -67,7 +109,7 @@ def collision_probability_polygon(
     """
     ego = side_table("ego", ego_xy, ego_heading, ego_cov, ego_polygon, "ego_polygon", validate)
     obs = side_table("obs", obs_xy, obs_heading, obs_cov, obs_polygon, "obs_polygon", validate)
-    return _run(_method, ego, obs, prune, prune_tol)
+    return _run(_method, ego, obs, prune, prune_tol, threads)
 
 
 def _size_polygons(ego_size: object, obs_size: object, validate: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -82,7 +124,7 @@ def _size_polygons(ego_size: object, obs_size: object, validate: bool) -> tuple[
 def collision_probability(
     ego_xy: np.ndarray, ego_heading: np.ndarray, ego_cov: np.ndarray, ego_size: np.ndarray,
     obs_xy: np.ndarray, obs_heading: np.ndarray, obs_cov: np.ndarray, obs_size: np.ndarray,
-    *, validate: bool = True, prune: bool = True, prune_tol: float = DEFAULT_PRUNE_TOL,
+    *, validate: bool = True, prune: bool = True, prune_tol: float = DEFAULT_PRUNE_TOL, threads: int = 1,
 ) -> np.ndarray:
     """Exact collision probability of two rectangles centred at uncertain positions.
 
@@ -92,7 +134,7 @@ def collision_probability(
     ego_heading, obs_heading : (...) headings [rad]
     ego_cov, obs_cov : (..., 2, 2) position covariances [m^2]
     ego_size, obs_size : (..., 2) length and width [m], ``>= 0``
-    validate, prune, prune_tol : see :func:`collision_probability_polygon`
+    validate, prune, prune_tol, threads : see :func:`collision_probability_polygon`
 
     Returns
     -------
@@ -103,4 +145,4 @@ def collision_probability(
     # rectangles built from sizes are convex and CCW by construction
     ego = side_table("ego", ego_xy, ego_heading, ego_cov, ep, "ego_size", validate, polygon_checked=True)
     obs = side_table("obs", obs_xy, obs_heading, obs_cov, op, "obs_size", validate, polygon_checked=True)
-    return _run(METHOD_EXACT, ego, obs, prune, prune_tol)
+    return _run(METHOD_EXACT, ego, obs, prune, prune_tol, threads)

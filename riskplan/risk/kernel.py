@@ -4,7 +4,8 @@ The batch is described struct-of-arrays style: an ego table (``n_e`` entries) an
 table (``n_o`` entries) hold positions, covariances (s11, s12, s22) and footprint vertices already
 rotated into world orientation; ``shape`` is the broadcast batch shape and ``e_strides`` /
 ``o_strides`` give, per batch axis, the step in the ego / obstacle table (0 on broadcast axes).
-The kernel walks the batch in C order and writes one value per pair. It runs on one thread.
+The kernel walks the batch in C order and writes one value per pair, on one thread
+(:func:`pair_kernel`) or on numba threads over contiguous chunks (:func:`pair_kernel_threads`).
 """
 
 from __future__ import annotations
@@ -27,25 +28,30 @@ JITTER_ABS = 1e-20
 
 
 @nb.njit(cache=True, fastmath=False)
-def pair_kernel(method: int, shape: np.ndarray, e_strides: np.ndarray, o_strides: np.ndarray,
-                exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray, evy: np.ndarray, erad: np.ndarray,
-                oxy: np.ndarray, ocov: np.ndarray, ovx: np.ndarray, ovy: np.ndarray, orad: np.ndarray,
-                prune: bool, x2: float, out: np.ndarray) -> None:
-    """Fill ``out`` (flat, C order over ``shape``) with the pair probabilities.
-
-    Arrays: ``exy (n_e, 2)``, ``ecov (n_e, 3)``, ``evx, evy (n_e, K_e)``, ``erad (n_e,)`` and the
-    same for the obstacle. ``x2`` is the squared pruning threshold in standard deviations.
-    """
+def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.ndarray,
+                o_strides: np.ndarray, exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray, evy: np.ndarray,
+                erad: np.ndarray, oxy: np.ndarray, ocov: np.ndarray, ovx: np.ndarray, ovy: np.ndarray,
+                orad: np.ndarray, prune: bool, x2: float, tab: np.ndarray, d2_cut: float,
+                out: np.ndarray) -> None:
+    """Pairs ``k0 <= k < k1`` of the flat C-order batch (see :func:`pair_kernel`)."""
+    if k1 <= k0:
+        return
     nd = shape.shape[0]
-    total = out.shape[0]
     idx = np.zeros(max(nd, 1), dtype=np.int64)
     ke = evx.shape[1]
     ko = ovx.shape[1]
     cx = np.empty(ke + ko)
     cy = np.empty(ke + ko)
+    # multi-index and table rows of the first pair
     ie = 0
     io = 0
-    for k in range(total):
+    rem = k0
+    for ax in range(nd - 1, -1, -1):
+        idx[ax] = rem % shape[ax]
+        rem //= shape[ax]
+        ie += idx[ax] * e_strides[ax]
+        io += idx[ax] * o_strides[ax]
+    for k in range(k0, k1):
         mux = oxy[io, 0] - exy[ie, 0]
         muy = oxy[io, 1] - exy[ie, 1]
         s11 = ecov[ie, 0] + ocov[io, 0]
@@ -79,7 +85,7 @@ def pair_kernel(method: int, shape: np.ndarray, e_strides: np.ndarray, o_strides
                 cy[v] = (cy[v] - muy - l21 * z0) * i22
                 cx[v] = z0
             if method == METHOD_EXACT:
-                out[k] = polygon_mass(cx, cy, n)
+                out[k] = polygon_mass(cx, cy, n, tab, d2_cut)
             else:
                 out[k] = gl_polygon_mass(cx, cy, n)
         # advance the multi-index (C order)
@@ -94,3 +100,33 @@ def pair_kernel(method: int, shape: np.ndarray, e_strides: np.ndarray, o_strides
             io -= o_strides[ax] * shape[ax]
             idx[ax] = 0
             ax -= 1
+
+
+@nb.njit(cache=True, fastmath=False)
+def pair_kernel(method: int, shape: np.ndarray, e_strides: np.ndarray, o_strides: np.ndarray,
+                exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray, evy: np.ndarray, erad: np.ndarray,
+                oxy: np.ndarray, ocov: np.ndarray, ovx: np.ndarray, ovy: np.ndarray, orad: np.ndarray,
+                prune: bool, x2: float, tab: np.ndarray, d2_cut: float, out: np.ndarray) -> None:
+    """Fill ``out`` (flat, C order over ``shape``) with the pair probabilities (one thread).
+
+    Arrays: ``exy (n_e, 2)``, ``ecov (n_e, 3)``, ``evx, evy (n_e, K_e)``, ``erad (n_e,)`` and the
+    same for the obstacle. ``x2`` is the squared pruning threshold in standard deviations; ``tab``
+    and ``d2_cut`` the Owen's T node table and edge cut of the error budget (:mod:`.exact`).
+    """
+    _pair_range(0, out.shape[0], method, shape, e_strides, o_strides, exy, ecov, evx, evy, erad,
+                oxy, ocov, ovx, ovy, orad, prune, x2, tab, d2_cut, out)
+
+
+@nb.njit(cache=True, fastmath=False, parallel=True)
+def pair_kernel_threads(n_chunks: int, method: int, shape: np.ndarray, e_strides: np.ndarray,
+                        o_strides: np.ndarray, exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray,
+                        evy: np.ndarray, erad: np.ndarray, oxy: np.ndarray, ocov: np.ndarray,
+                        ovx: np.ndarray, ovy: np.ndarray, orad: np.ndarray, prune: bool, x2: float,
+                        tab: np.ndarray, d2_cut: float, out: np.ndarray) -> None:
+    """:func:`pair_kernel` on numba threads: the flat batch in ``n_chunks`` contiguous chunks."""
+    total = out.shape[0]
+    for c in nb.prange(n_chunks):
+        k0 = total * c // n_chunks
+        k1 = total * (c + 1) // n_chunks
+        _pair_range(k0, k1, method, shape, e_strides, o_strides, exy, ecov, evx, evy, erad,
+                    oxy, ocov, ovx, ovy, orad, prune, x2, tab, d2_cut, out)

@@ -61,17 +61,26 @@ def _gl_table(nmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 _GL_X1, _GL_X2, _GL_W = _gl_table(20)
-# Node counts per (h bin, a bin) cell: the smallest n with absolute error <= 1e-16 and relative
-# error <= 1e-9 against scipy.special.owens_t on a 60 x 30 grid of the cell (re-checked on a
-# denser grid in tests/risk/test_owens_t.py).
-# a bins: [0, 1/8), ..., [7/8, 1]. Split form h bins: [0, .5), [.5, 1), [1, 1.5), [1.5, 2).
-_N_SPLIT = np.array([[4, 4, 5, 5, 5, 5, 6, 6], [4, 5, 5, 6, 6, 7, 7, 7],
-                     [5, 5, 6, 7, 7, 8, 8, 9], [5, 6, 6, 7, 8, 8, 9, 9]], dtype=np.int64)
-# Direct form h bins: [2, 2.75), [2.75, 3.5), [3.5, 4.25), [4.25, 5), [5, 6), [6, 7), [7, 8), [8, 9.5).
-_N_DIRECT = np.array([[5, 6, 8, 9, 10, 10, 11, 12], [5, 6, 8, 9, 10, 10, 11, 12],
-                      [5, 6, 8, 8, 10, 10, 11, 12], [5, 6, 7, 8, 9, 10, 11, 12],
-                      [5, 6, 7, 9, 9, 11, 12, 12], [5, 7, 8, 9, 11, 12, 12, 14],
-                      [5, 7, 9, 10, 11, 12, 14, 15], [5, 7, 9, 11, 12, 14, 15, 16]], dtype=np.int64)
+# Node-count tables, one row per h bin, one column per a bin ([0, 1/8), ..., [7/8, 1]). Rows 0-3:
+# split form, h in [0, .5), [.5, 1), [1, 1.5), [1.5, 2); rows 4-11: direct form, h in [2, 2.75),
+# [2.75, 3.5), [3.5, 4.25), [4.25, 5), [5, 6), [6, 7), [7, 8), [8, 9.5). Each entry is the smallest
+# n that meets the table's criterion on a 60 x 30 grid of the cell (tools/owens_t_tables.py).
+#: Public :func:`owens_t`: absolute error <= 1e-16 and relative error <= 1e-9 against
+#: scipy.special.owens_t (re-checked on a denser grid in tests/risk/test_owens_t.py).
+NODES_PRECISE = np.array([[4, 4, 5, 5, 5, 5, 6, 6], [4, 5, 5, 6, 6, 7, 7, 7],
+                          [5, 5, 6, 7, 7, 8, 8, 9], [5, 6, 6, 7, 8, 8, 9, 9],
+                          [5, 6, 8, 9, 10, 10, 11, 12], [5, 6, 8, 9, 10, 10, 11, 12],
+                          [5, 6, 8, 8, 10, 10, 11, 12], [5, 6, 7, 8, 9, 10, 11, 12],
+                          [5, 6, 7, 9, 9, 11, 12, 12], [5, 7, 8, 9, 11, 12, 12, 14],
+                          [5, 7, 9, 10, 11, 12, 14, 15], [5, 7, 9, 11, 12, 14, 15, 16]], dtype=np.int64)
+#: Collision-probability kernels at the default error budget: absolute error <= 1e-14 per
+#: evaluation (a pair sums at most 16 of them; budget 1e-12), no relative criterion.
+NODES_FAST = np.array([[4, 4, 4, 4, 4, 5, 5, 5], [4, 4, 5, 5, 5, 6, 6, 6],
+                       [4, 5, 5, 6, 6, 7, 7, 8], [4, 5, 6, 6, 7, 7, 8, 8],
+                       [5, 5, 7, 8, 8, 9, 10, 11], [5, 5, 7, 8, 8, 9, 10, 11],
+                       [4, 5, 7, 7, 8, 9, 9, 11], [4, 5, 6, 7, 8, 9, 9, 10],
+                       [4, 5, 6, 6, 8, 8, 9, 10], [4, 4, 5, 5, 6, 7, 8, 8],
+                       [4, 4, 4, 4, 4, 4, 5, 5], [4, 4, 4, 4, 4, 4, 4, 4]], dtype=np.int64)
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
@@ -83,13 +92,14 @@ def q_tail(x: float) -> float:
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
-def _n_nodes(h: float, a: float) -> int:
-    """Gauss-Legendre node count for T(h, a), 0 <= a <= 1, h < H_CUT (tables above)."""
+def _n_nodes(h: float, a: float, tab: np.ndarray) -> int:
+    """Gauss-Legendre node count for T(h, a), 0 <= a <= 1, h < H_CUT, from table ``tab``
+    (:data:`NODES_PRECISE` or :data:`NODES_FAST`)."""
     ab = int(a * 8.0)
     if ab > 7:
         ab = 7
     if h < _H_SPLIT:
-        return _N_SPLIT[int(h * 2.0), ab]
+        return tab[int(h * 2.0), ab]
     if h < 5.0:
         hb = int((h - 2.0) / 0.75)
         if hb > 3:
@@ -98,7 +108,7 @@ def _n_nodes(h: float, a: float) -> int:
         hb = 4 + int(h - 5.0)
         if hb > 7:
             hb = 7
-    return _N_DIRECT[hb, ab]
+    return tab[4 + hb, ab]
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
@@ -112,7 +122,7 @@ def _finish(p: float, a: float, s0: float, s1: float) -> float:
 
 
 @nb.njit(cache=True, fastmath=False)
-def owens_t_core(h: float, a: float) -> float:
+def owens_t_core(h: float, a: float, tab: np.ndarray) -> float:
     """Owen's T for ``h >= 0`` and ``0 <= a <= 1`` (Gauss-Legendre, see module docstring).
 
     With nodes ``x_i = a s_i`` the integrand factors as ``exp(-h^2/2) g_i / y_i``,
@@ -120,7 +130,7 @@ def owens_t_core(h: float, a: float) -> float:
     """
     if h >= H_CUT or a <= 0.0:
         return 0.0
-    n = _n_nodes(h, a)
+    n = _n_nodes(h, a, tab)
     aa = a * a
     c = 0.5 * (h * a) * (h * a)
     s0 = 0.0
@@ -134,7 +144,7 @@ def owens_t_core(h: float, a: float) -> float:
 
 
 @nb.njit(cache=True, fastmath=False)
-def owens_t_core_pair(q: float, p1: float, p2: float) -> tuple[float, float]:
+def owens_t_core_pair(q: float, p1: float, p2: float, tab: np.ndarray) -> tuple[float, float]:
     """``(T(p1, q/p1), T(p2, q/p2))`` for ``p1, p2 >= q >= 0``, sharing the factors
     ``g_i = exp(-q^2 s_i^2 / 2)`` (same ``q = p a`` at both ends); the larger node count is used.
     """
@@ -148,9 +158,9 @@ def owens_t_core_pair(q: float, p1: float, p2: float) -> tuple[float, float]:
     a2 = q / p2
     n = 0
     if on1:
-        n = _n_nodes(p1, a1)
+        n = _n_nodes(p1, a1, tab)
     if on2:
-        n2 = _n_nodes(p2, a2)
+        n2 = _n_nodes(p2, a2, tab)
         if n2 > n:
             n = n2
     c = 0.5 * q * q
@@ -164,8 +174,11 @@ def owens_t_core_pair(q: float, p1: float, p2: float) -> tuple[float, float]:
         x2 = _GL_X2[n, i]
         w = _GL_W[n, i]
         g = math.exp(-c * x2)
-        r1 = w / (1.0 + aa1 * x2)
-        r2 = w / (1.0 + aa2 * x2)
+        y1 = 1.0 + aa1 * x2
+        y2 = 1.0 + aa2 * x2
+        wi = w / (y1 * y2)              # one division for both ends
+        r1 = wi * y2
+        r2 = wi * y1
         s01 += r1
         s11 += r1 * g
         s02 += r2
@@ -176,7 +189,7 @@ def owens_t_core_pair(q: float, p1: float, p2: float) -> tuple[float, float]:
 
 
 @nb.njit(cache=True, fastmath=False)
-def owens_t_core_diff(h: float, a1: float, a2: float) -> float:
+def owens_t_core_diff(h: float, a1: float, a2: float, tab: np.ndarray) -> float:
     """``T(h, a2) - T(h, a1)`` for ``0 <= a1 <= a2 <= 1`` as one quadrature over ``[a1, a2]``.
 
     Uses the node count of ``T(h, a2)``: the Bernstein-ellipse error bound of a sub-interval is
@@ -184,7 +197,7 @@ def owens_t_core_diff(h: float, a1: float, a2: float) -> float:
     """
     if h >= H_CUT or a2 <= a1:
         return 0.0
-    n = _n_nodes(h, a2)
+    n = _n_nodes(h, a2, tab)
     lam = 0.5 * h * h
     ln = a2 - a1
     s0 = 0.0
@@ -211,43 +224,43 @@ def owens_t_scalar(h: float, a: float) -> float:
         a = -a
         sign = -1.0
     if a <= 1.0:
-        return sign * owens_t_core(h, a)
+        return sign * owens_t_core(h, a, NODES_PRECISE)
     if math.isinf(a):
         return sign * 0.5 * q_tail(h)
     ah = a * h
     qh = q_tail(h)
     qah = q_tail(ah)
-    return sign * (0.5 * qh + 0.5 * qah - qh * qah - owens_t_core(ah, 1.0 / a))
+    return sign * (0.5 * qh + 0.5 * qah - qh * qah - owens_t_core(ah, 1.0 / a, NODES_PRECISE))
 
 
 @nb.njit(cache=True, fastmath=False)
-def edge_f(h: float, t: float) -> float:
+def edge_f(h: float, t: float, tab: np.ndarray) -> float:
     """``T(h, t / h)`` for ``h >= 0``, ``t >= 0`` (limit ``1/4`` for ``h -> 0``, ``t > 0``)."""
     if t <= h:
         if t <= 0.0:
             return 0.0
-        return owens_t_core(h, t / h)
+        return owens_t_core(h, t / h, tab)
     qh = q_tail(h)
     qt = q_tail(t)
-    return 0.5 * qh + 0.5 * qt - qh * qt - owens_t_core(t, h / t)
+    return 0.5 * qh + 0.5 * qt - qh * qt - owens_t_core(t, h / t, tab)
 
 
 @nb.njit(cache=True, fastmath=False)
-def _edge_same_sign(h: float, t1: float, t2: float) -> float:
+def _edge_same_sign(h: float, t1: float, t2: float, tab: np.ndarray) -> float:
     """``T(h, t2/h) - T(h, t1/h)`` for ``0 <= t1 <= t2``; cancellation-free when ``t1 > h``."""
     if t1 > h:
         # both ends use the a > 1 identity; the Q(h)/2 terms cancel analytically
         q1 = q_tail(t1)
         q2 = q_tail(t2)
-        c1, c2 = owens_t_core_pair(h, t1, t2)
+        c1, c2 = owens_t_core_pair(h, t1, t2, tab)
         return (0.5 - q_tail(h)) * (q2 - q1) - c2 + c1
     if t2 <= h:
-        return owens_t_core_diff(h, t1 / h, t2 / h)
-    return edge_f(h, t2) - edge_f(h, t1)
+        return owens_t_core_diff(h, t1 / h, t2 / h, tab)
+    return edge_f(h, t2, tab) - edge_f(h, t1, tab)
 
 
 @nb.njit(cache=True, fastmath=False)
-def edge_term(h: float, ta: float, tb: float) -> float:
+def edge_term(h: float, ta: float, tb: float, tab: np.ndarray, d2_cut: float) -> float:
     """Owen's T part of an edge: ``D = T(h, tb/h) - T(h, ta/h)`` for ``h >= 0``, ``ta <= tb``.
 
     The standard-normal mass of the triangle (origin, a, b), with ``h`` the distance of the edge
@@ -256,22 +269,24 @@ def edge_term(h: float, ta: float, tb: float) -> float:
 
     Since ``D = 1/(2 pi) int_ta^tb h exp(-(h^2 + t^2)/2) / (h^2 + t^2) dt <= exp(-d^2/2) / 2`` with
     ``d`` the distance from the origin to the edge segment, edges with ``d^2 >= 82`` (``D < 1e-18``)
-    are returned as 0 without evaluation.
+    are returned as 0 without evaluation; ``d2_cut`` generalises the 82 (:data:`D2_CUT`, the
+    precise setting) to the kernels' error budget. ``tab`` is the node-count table of the Owen's T
+    rules (:data:`NODES_PRECISE` or :data:`NODES_FAST`).
     """
     tmin = ta if ta > 0.0 else (-tb if tb < 0.0 else 0.0)
-    if h * h + tmin * tmin >= D2_CUT:
+    if h * h + tmin * tmin >= d2_cut:
         return 0.0
     if ta >= 0.0:
-        return _edge_same_sign(h, ta, tb)
+        return _edge_same_sign(h, ta, tb, tab)
     if tb <= 0.0:
-        return _edge_same_sign(h, -tb, -ta)
+        return _edge_same_sign(h, -tb, -ta, tab)
     if tb > h and -ta > h:
         qh = q_tail(h)
         qa = q_tail(-ta)
         qb = q_tail(tb)
-        ca, cb = owens_t_core_pair(h, -ta, tb)
+        ca, cb = owens_t_core_pair(h, -ta, tb, tab)
         return qh + 0.5 * (qa + qb) - qh * (qa + qb) - ca - cb
-    return edge_f(h, tb) + edge_f(h, -ta)
+    return edge_f(h, tb, tab) + edge_f(h, -ta, tab)
 
 
 @nb.njit(cache=True, fastmath=False)

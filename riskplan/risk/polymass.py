@@ -30,8 +30,11 @@ _TWO_PI = 2.0 * math.pi
 
 
 @nb.njit(cache=True, fastmath=False)
-def polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int) -> float:
-    """Standard-normal mass of the CCW convex polygon ``(zx[:n], zy[:n])``, clipped to [0, 1]."""
+def polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int, tab: np.ndarray, d2_cut: float) -> float:
+    """Standard-normal mass of the CCW convex polygon ``(zx[:n], zy[:n])``, clipped to [0, 1].
+
+    ``tab``, ``d2_cut``: Owen's T node table and edge cut (:func:`riskplan.risk.owens_t.edge_term`).
+    """
     acc = 0.0
     min_hs = math.inf
     n_edges = 0
@@ -56,9 +59,9 @@ def polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int) -> float:
         if hs < min_hs:
             min_hs = hs
         if hs > 0.0:
-            acc += edge_term(hs, ta, tb)
+            acc += edge_term(hs, ta, tb, tab, d2_cut)
         elif hs < 0.0:
-            acc -= edge_term(-hs, ta, tb)
+            acc -= edge_term(-hs, ta, tb, tab, d2_cut)
     if n_edges == 0:
         return 0.0
     if min_hs > 0.0:
@@ -66,7 +69,7 @@ def polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int) -> float:
     elif min_hs < 0.0:
         p = -acc
     else:
-        p = _boundary_fan(zx, zy, n)
+        p = _boundary_fan(zx, zy, n, tab, d2_cut)
     if p <= 0.0:
         return 0.0  # also turns -0.0 into 0.0
     if p > 1.0:
@@ -75,7 +78,7 @@ def polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int) -> float:
 
 
 @nb.njit(cache=True, fastmath=False)
-def _boundary_fan(zx: np.ndarray, zy: np.ndarray, n: int) -> float:
+def _boundary_fan(zx: np.ndarray, zy: np.ndarray, n: int, tab: np.ndarray, d2_cut: float) -> float:
     """Explicit triangle-fan sum, used when the origin lies exactly on the boundary."""
     p = 0.0
     for k in range(n):
@@ -97,6 +100,6 @@ def _boundary_fan(zx: np.ndarray, zy: np.ndarray, n: int) -> float:
         ta = ax * ux + ay * uy
         tb = bx * ux + by * uy
         h = abs(hs)
-        tri = (math.atan2(tb, h) - math.atan2(ta, h)) / _TWO_PI - edge_term(h, ta, tb)
+        tri = (math.atan2(tb, h) - math.atan2(ta, h)) / _TWO_PI - edge_term(h, ta, tb, tab, d2_cut)
         p += tri if hs > 0.0 else -tri
     return p

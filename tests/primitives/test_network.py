@@ -30,11 +30,19 @@ def trained(data, tmp_path_factory):
 
 
 def test_shapes_and_parameter_count():
-    net = MPRBFN()
     qe = torch.zeros(7, 5)
+    net = MPRBFN(NetworkConfig(n_kernels=1024, rank=0))     # the paper's architecture
     assert net(qe).shape == (7, 31, 5)
     n = sum(p.numel() for p in net.parameters())
     assert n == 1024 * 5 + 1024 + 1024 + 1024 * 155 + 155
+    net = MPRBFN()                                            # K = 2048, rank-64 output layer
+    assert net(qe).shape == (7, 31, 5)
+    n = sum(p.numel() for p in net.parameters())
+    assert n == 2048 * 5 + 2048 + 2048 + 2048 * 64 + 64 * 155 + 155
+    assert net.flops_per_query() <= 1.1 * MPRBFN(NetworkConfig(n_kernels=1024, rank=0)).flops_per_query()
+    with pytest.raises(ValueError):
+        NetworkConfig(rank=156)
+    assert NetworkConfig.from_dict({"n_kernels": 8}).rank == 0    # checkpoints before the rank option
 
 
 def test_torch_baseline_matches_numpy():
@@ -47,11 +55,13 @@ def test_torch_baseline_matches_numpy():
     np.testing.assert_allclose(bt, hermite_baseline(q), atol=1e-4)
 
 
-def test_fused_matches_module():
+@pytest.mark.parametrize("rank", [0, 16])
+def test_fused_matches_module(rank):
     torch.manual_seed(0)
-    net = MPRBFN(NetworkConfig(n_kernels=128))
+    net = MPRBFN(NetworkConfig(n_kernels=128, rank=rank))
     with torch.no_grad():
-        net.W.normal_()
+        for p in ((net.U, net.V) if rank else (net.W,)):
+            p.normal_()
         net.c.normal_()
         net.eps.uniform_(0.5, 3)
         net.in_mean.normal_()
@@ -64,7 +74,7 @@ def test_fused_matches_module():
 
 def test_ridge_matches_lstsq_and_reduces_loss(data):
     _, d = data
-    net = MPRBFN(NetworkConfig(n_kernels=32))
+    net = MPRBFN(NetworkConfig(n_kernels=32, rank=0))
     qe, R = prepare_tensors(d.q, d.states, net)
     with torch.no_grad():
         net.in_mean.copy_(qe.mean(0))
@@ -82,6 +92,35 @@ def test_ridge_matches_lstsq_and_reduces_loss(data):
         best = float(((phi @ ref - R.double()) ** 2).mean())
     assert after < 0.8 * before
     assert after == pytest.approx(best, rel=1e-3)
+
+
+def test_low_rank_ridge_is_the_projected_full_solution(data):
+    """Oracle: numpy lstsq for the full layer, then projection on the residual's leading
+    principal directions (numpy SVD of the centred residual)."""
+    _, d = data
+    rank = 6
+    nets = [MPRBFN(NetworkConfig(n_kernels=24, rank=r)) for r in (0, rank)]
+    qe, R = prepare_tensors(d.q, d.states, nets[0])
+    gen = torch.Generator().manual_seed(3)
+    Z = torch.randn(24, 5, generator=gen)
+    for net in nets:
+        with torch.no_grad():
+            net.in_mean.copy_(qe.mean(0))
+            net.in_std.copy_(qe.std(0))
+            net.out_scale.fill_(1.0)
+            net.Z.copy_(Z)
+            net.eps.fill_(0.5)
+        ridge_fit(net, qe, R, lam=1e-12)
+    full, low = nets
+    Rn = R.double().numpy()
+    _, _, vt = np.linalg.svd(Rn - Rn.mean(0), full_matrices=False)
+    P = vt[:rank].T @ vt[:rank]
+    with torch.no_grad():
+        phi = full.features(qe).double().numpy()
+        ref = phi @ full.W.double().numpy() @ P + full.b.double().numpy()
+        got = low.head(low.features(qe)).double().numpy()
+    np.testing.assert_allclose(got, ref, atol=2e-3 * np.abs(ref).max())
+    assert np.abs(got - ref).mean() < 1e-4 * np.abs(ref).mean() + 1e-6
 
 
 def test_training_reduces_loss_and_hits_endpoints(trained):

@@ -4,7 +4,9 @@ References: the closed-form product of normal CDF differences (axis-aligned box,
 ``scipy.stats.multivariate_normal.cdf`` with abseps = releps = 1e-12 for axis-aligned boxes with
 correlated S (in 2-D scipy agrees with the quadrature oracle to ~1e-15 here); and adaptive
 quadrature of the density over the polygon (risk_oracles.quad_polygon_mass, epsabs 1e-15)
-for the general cases.
+for the general cases. Default error budget (``prune_tol`` 1e-12): absolute error <= 1e-10 (the
+issue's floor) and within the budget; precise rules (``prune_tol`` 1e-15): relative accuracy in
+the tail as well.
 """
 
 import numpy as np
@@ -15,6 +17,8 @@ from scipy.stats import multivariate_normal
 from riskplan.risk import collision_probability, collision_probability_polygon, rectangle_polygon
 
 TOL = 1e-10
+BUDGET = 1e-12
+PRECISE = 1e-15
 
 
 def _cov(sx, sy, rho, theta=0.0):
@@ -32,9 +36,10 @@ def test_axis_aligned_diagonal(sig, mu):
     so = np.diag([(0.5 * sig) ** 2, (0.9 * sig) ** 2])
     p = collision_probability([0, 0], 0.0, se, es, mu, np.pi, so, os_)
     ref = box_mass_diag(-half, half, np.asarray(mu), np.diag(se + so))
-    assert abs(p - ref) <= TOL
+    assert abs(p - ref) <= min(TOL, BUDGET)
+    pp = collision_probability([0, 0], 0.0, se, es, mu, np.pi, so, os_, prune_tol=PRECISE)
     if ref > 1e-250:
-        assert abs(p - ref) <= 1e-9 * ref + 1e-16
+        assert abs(pp - ref) <= 1e-9 * ref + 1e-16
 
 
 @pytest.mark.parametrize("rho", [-0.99, -0.6, 0.3, 0.9, 0.99])
@@ -100,8 +105,9 @@ def test_general_quadrature(case):
     ego_xy = np.array([10.0, -5.0])
     p = collision_probability_polygon(ego_xy, eh, se, ep, ego_xy + mu, oh, so, op)
     ref = quad_polygon_mass(np.array(reg.exterior.coords)[:-1], mu, s)
-    assert abs(p - ref) <= TOL
+    assert abs(p - ref) <= min(TOL, BUDGET)
     if where == "tail":
         assert ref < 1e-9
+        pp = collision_probability_polygon(ego_xy, eh, se, ep, ego_xy + mu, oh, so, op, prune_tol=PRECISE)
         if ref > 1e-15:
-            assert abs(p - ref) <= 1e-6 * ref
+            assert abs(pp - ref) <= 1e-6 * ref

@@ -65,16 +65,20 @@ def test_owens_t_mpmath(h, a):
     assert abs(got - float(ref)) <= 1e-17 + 1e-9 * float(ref)
 
 
-def test_edge_term_all_branches():
-    """D = T(h, tb/h) - T(h, ta/h) for every branch (same sign, straddling, ends beyond h)."""
+@pytest.mark.parametrize("rules", ["precise", "fast"])
+def test_edge_term_all_branches(rules):
+    """D = T(h, tb/h) - T(h, ta/h) for every branch (same sign, straddling, ends beyond h), with
+    the precise rules (<= 5e-16) and the kernels' fast rules (<= 1e-14 per Owen's T, so <= 2e-14)."""
     import numba as nb
 
-    from riskplan.risk.owens_t import edge_term
+    from riskplan.risk.owens_t import D2_CUT, NODES_FAST, NODES_PRECISE, edge_term
+
+    tab, tol = (NODES_PRECISE, 5e-16) if rules == "precise" else (NODES_FAST, 2e-14)
 
     @nb.njit
     def run(h, ta, tb, out):
         for i in range(h.size):
-            out[i] = edge_term(h[i], ta[i], tb[i])
+            out[i] = edge_term(h[i], ta[i], tb[i], tab, D2_CUT)
 
     rng = np.random.default_rng(11)
     n = 20000
@@ -85,4 +89,4 @@ def test_edge_term_all_branches():
     run(h, ta, tb, out)
     with np.errstate(divide="ignore"):
         ref = special.owens_t(h, tb / h) - special.owens_t(h, ta / h)
-    assert np.abs(out - ref).max() <= 5e-16
+    assert np.abs(out - ref).max() <= tol
