@@ -217,3 +217,36 @@ def test_killed_run_resumes_without_duplicates(tmp_path, scen_dir):
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600)
     keys = [(r["scenario"], r["planner"]) for r in _rows(out)]
     assert len(keys) == len(set(keys)) == 4
+
+
+def test_sigterm_stops_the_workers_and_the_run_resumes(tmp_path, scen_dir):
+    """SIGTERM to the runner alone (as a scheduler sends it): it exits 130 and no worker outlives it."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "riskplan.cli", "bench", "--scenarios", str(scen_dir), "--planners",
+           "follow,frenetix", "--workers", "1", "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    table = out / "results.csv"
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and (not table.is_file() or len(table.read_text().splitlines()) < 2):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 130
+    deadline = time.monotonic() + 20
+    alive = True
+    while alive and time.monotonic() < deadline:
+        try:
+            os.killpg(proc.pid, 0)        # anyone left in the run's process group?
+            time.sleep(0.2)
+        except ProcessLookupError:
+            alive = False
+    if alive:
+        os.killpg(proc.pid, signal.SIGKILL)
+    assert not alive, "a worker process outlived the terminated runner"
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600)
+    keys = [(r["scenario"], r["planner"]) for r in _rows(out)]
+    assert len(keys) == len(set(keys)) == 4
