@@ -8,7 +8,7 @@ import numpy as np
 
 from .footprint import rectangle_polygon
 from .kernel import METHOD_EXACT, pair_kernel, pair_kernel_threads
-from .owens_t import D2_CUT, NODES_FAST, NODES_PRECISE
+from .owens_t import D2_CUT
 from .prepare import pair_layout, prune_sigmas, side_table
 from .validate import as_array, check_size
 
@@ -24,8 +24,8 @@ DEFAULT_PRUNE_TOL = 1e-12
 FAST_RULES_MIN_TOL = 1e-13
 
 
-def error_budget(prune_tol: float) -> tuple[np.ndarray, float]:
-    """Owen's T node table and edge cut ``d^2`` of a pair error budget ``prune_tol``.
+def error_budget(prune_tol: float) -> tuple[bool, float]:
+    """Owen's T rules (``True``: fast) and edge cut ``d^2`` of a pair error budget ``prune_tol``.
 
     Fast rules (absolute error <= 1e-14 per Owen's T evaluation, at most 16 per pair) for budgets
     >= :data:`FAST_RULES_MIN_TOL`; edges whose term is bounded by ``exp(-d^2/2)/2 <= prune_tol/64``
@@ -33,8 +33,8 @@ def error_budget(prune_tol: float) -> tuple[np.ndarray, float]:
     rules and the fixed cut 82 (terms < 1e-18).
     """
     if prune_tol >= FAST_RULES_MIN_TOL:
-        return NODES_FAST, min(D2_CUT, 2.0 * math.log(32.0 / prune_tol))
-    return NODES_PRECISE, D2_CUT
+        return True, min(D2_CUT, 2.0 * math.log(32.0 / prune_tol))
+    return False, D2_CUT
 
 
 def _run(method: int, ego, obs, prune: bool, prune_tol: float, threads: int = 1) -> np.ndarray:
@@ -42,10 +42,10 @@ def _run(method: int, ego, obs, prune: bool, prune_tol: float, threads: int = 1)
         raise ValueError(f"threads: expected a positive integer, got {threads!r}")
     shape, shp, est, ost = pair_layout(ego, obs)
     x = prune_sigmas(prune_tol)
-    tab, d2_cut = error_budget(prune_tol)
+    fast, d2_cut = error_budget(prune_tol)
     out = np.empty(int(np.prod(shape)))
     args = (method, shp, est, ost, ego.xy, ego.cov, ego.vx, ego.vy, ego.rad,
-            obs.xy, obs.cov, obs.vx, obs.vy, obs.rad, bool(prune), x * x, tab, d2_cut, out)
+            obs.xy, obs.cov, obs.vx, obs.vy, obs.rad, bool(prune), x * x, fast, d2_cut, out)
     if threads == 1 or out.size < 4096:
         pair_kernel(*args)
     else:

@@ -31,7 +31,7 @@ JITTER_ABS = 1e-20
 def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.ndarray,
                 o_strides: np.ndarray, exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray, evy: np.ndarray,
                 erad: np.ndarray, oxy: np.ndarray, ocov: np.ndarray, ovx: np.ndarray, ovy: np.ndarray,
-                orad: np.ndarray, prune: bool, x2: float, tab: np.ndarray, d2_cut: float,
+                orad: np.ndarray, prune: bool, x2: float, fast: bool, d2_cut: float,
                 out: np.ndarray) -> None:
     """Pairs ``k0 <= k < k1`` of the flat C-order batch (see :func:`pair_kernel`)."""
     if k1 <= k0:
@@ -85,7 +85,7 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
                 cy[v] = (cy[v] - muy - l21 * z0) * i22
                 cx[v] = z0
             if method == METHOD_EXACT:
-                out[k] = polygon_mass(cx, cy, n, tab, d2_cut)
+                out[k] = polygon_mass(cx, cy, n, fast, d2_cut)
             else:
                 out[k] = gl_polygon_mass(cx, cy, n)
         # advance the multi-index (C order)
@@ -106,15 +106,15 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
 def pair_kernel(method: int, shape: np.ndarray, e_strides: np.ndarray, o_strides: np.ndarray,
                 exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray, evy: np.ndarray, erad: np.ndarray,
                 oxy: np.ndarray, ocov: np.ndarray, ovx: np.ndarray, ovy: np.ndarray, orad: np.ndarray,
-                prune: bool, x2: float, tab: np.ndarray, d2_cut: float, out: np.ndarray) -> None:
+                prune: bool, x2: float, fast: bool, d2_cut: float, out: np.ndarray) -> None:
     """Fill ``out`` (flat, C order over ``shape``) with the pair probabilities (one thread).
 
     Arrays: ``exy (n_e, 2)``, ``ecov (n_e, 3)``, ``evx, evy (n_e, K_e)``, ``erad (n_e,)`` and the
-    same for the obstacle. ``x2`` is the squared pruning threshold in standard deviations; ``tab``
-    and ``d2_cut`` the Owen's T node table and edge cut of the error budget (:mod:`.exact`).
+    same for the obstacle. ``x2`` is the squared pruning threshold in standard deviations; ``fast``
+    and ``d2_cut`` the Owen's T node-table flag and edge cut of the error budget (:mod:`.exact`).
     """
     _pair_range(0, out.shape[0], method, shape, e_strides, o_strides, exy, ecov, evx, evy, erad,
-                oxy, ocov, ovx, ovy, orad, prune, x2, tab, d2_cut, out)
+                oxy, ocov, ovx, ovy, orad, prune, x2, fast, d2_cut, out)
 
 
 @nb.njit(cache=True, fastmath=False, parallel=True)
@@ -122,11 +122,11 @@ def pair_kernel_threads(n_chunks: int, method: int, shape: np.ndarray, e_strides
                         o_strides: np.ndarray, exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray,
                         evy: np.ndarray, erad: np.ndarray, oxy: np.ndarray, ocov: np.ndarray,
                         ovx: np.ndarray, ovy: np.ndarray, orad: np.ndarray, prune: bool, x2: float,
-                        tab: np.ndarray, d2_cut: float, out: np.ndarray) -> None:
+                        fast: bool, d2_cut: float, out: np.ndarray) -> None:
     """:func:`pair_kernel` on numba threads: the flat batch in ``n_chunks`` contiguous chunks."""
     total = out.shape[0]
     for c in nb.prange(n_chunks):
         k0 = total * c // n_chunks
         k1 = total * (c + 1) // n_chunks
         _pair_range(k0, k1, method, shape, e_strides, o_strides, exy, ecov, evx, evy, erad,
-                    oxy, ocov, ovx, ovy, orad, prune, x2, tab, d2_cut, out)
+                    oxy, ocov, ovx, ovy, orad, prune, x2, fast, d2_cut, out)

@@ -92,14 +92,18 @@ def q_tail(x: float) -> float:
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
-def _n_nodes(h: float, a: float, tab: np.ndarray) -> int:
-    """Gauss-Legendre node count for T(h, a), 0 <= a <= 1, h < H_CUT, from table ``tab``
-    (:data:`NODES_PRECISE` or :data:`NODES_FAST`)."""
+def _n_nodes(h: float, a: float, fast: bool) -> int:
+    """Gauss-Legendre node count for T(h, a), 0 <= a <= 1, h < H_CUT, from :data:`NODES_FAST`
+    or :data:`NODES_PRECISE` (a flag, not the table: arrays passed down the call chain cost
+    numba a struct per call; the global tables are compile-time constants)."""
     ab = int(a * 8.0)
     if ab > 7:
         ab = 7
     if h < _H_SPLIT:
-        return tab[int(h * 2.0), ab]
+        row = int(h * 2.0)
+        if fast:
+            return NODES_FAST[row, ab]
+        return NODES_PRECISE[row, ab]
     if h < 5.0:
         hb = int((h - 2.0) / 0.75)
         if hb > 3:
@@ -108,7 +112,10 @@ def _n_nodes(h: float, a: float, tab: np.ndarray) -> int:
         hb = 4 + int(h - 5.0)
         if hb > 7:
             hb = 7
-    return tab[4 + hb, ab]
+    row = 4 + hb
+    if fast:
+        return NODES_FAST[row, ab]
+    return NODES_PRECISE[row, ab]
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
@@ -122,7 +129,7 @@ def _finish(p: float, a: float, s0: float, s1: float) -> float:
 
 
 @nb.njit(cache=True, fastmath=False)
-def owens_t_core(h: float, a: float, tab: np.ndarray) -> float:
+def owens_t_core(h: float, a: float, fast: bool) -> float:
     """Owen's T for ``h >= 0`` and ``0 <= a <= 1`` (Gauss-Legendre, see module docstring).
 
     With nodes ``x_i = a s_i`` the integrand factors as ``exp(-h^2/2) g_i / y_i``,
@@ -130,7 +137,7 @@ def owens_t_core(h: float, a: float, tab: np.ndarray) -> float:
     """
     if h >= H_CUT or a <= 0.0:
         return 0.0
-    n = _n_nodes(h, a, tab)
+    n = _n_nodes(h, a, fast)
     aa = a * a
     c = 0.5 * (h * a) * (h * a)
     s0 = 0.0
@@ -144,7 +151,7 @@ def owens_t_core(h: float, a: float, tab: np.ndarray) -> float:
 
 
 @nb.njit(cache=True, fastmath=False)
-def owens_t_core_pair(q: float, p1: float, p2: float, tab: np.ndarray) -> tuple[float, float]:
+def owens_t_core_pair(q: float, p1: float, p2: float, fast: bool) -> tuple[float, float]:
     """``(T(p1, q/p1), T(p2, q/p2))`` for ``p1, p2 >= q >= 0``, sharing the factors
     ``g_i = exp(-q^2 s_i^2 / 2)`` (same ``q = p a`` at both ends); the larger node count is used.
     """
@@ -158,9 +165,9 @@ def owens_t_core_pair(q: float, p1: float, p2: float, tab: np.ndarray) -> tuple[
     a2 = q / p2
     n = 0
     if on1:
-        n = _n_nodes(p1, a1, tab)
+        n = _n_nodes(p1, a1, fast)
     if on2:
-        n2 = _n_nodes(p2, a2, tab)
+        n2 = _n_nodes(p2, a2, fast)
         if n2 > n:
             n = n2
     c = 0.5 * q * q
@@ -189,7 +196,7 @@ def owens_t_core_pair(q: float, p1: float, p2: float, tab: np.ndarray) -> tuple[
 
 
 @nb.njit(cache=True, fastmath=False)
-def owens_t_core_diff(h: float, a1: float, a2: float, tab: np.ndarray) -> float:
+def owens_t_core_diff(h: float, a1: float, a2: float, fast: bool) -> float:
     """``T(h, a2) - T(h, a1)`` for ``0 <= a1 <= a2 <= 1`` as one quadrature over ``[a1, a2]``.
 
     Uses the node count of ``T(h, a2)``: the Bernstein-ellipse error bound of a sub-interval is
@@ -197,7 +204,7 @@ def owens_t_core_diff(h: float, a1: float, a2: float, tab: np.ndarray) -> float:
     """
     if h >= H_CUT or a2 <= a1:
         return 0.0
-    n = _n_nodes(h, a2, tab)
+    n = _n_nodes(h, a2, fast)
     lam = 0.5 * h * h
     ln = a2 - a1
     s0 = 0.0
@@ -224,43 +231,43 @@ def owens_t_scalar(h: float, a: float) -> float:
         a = -a
         sign = -1.0
     if a <= 1.0:
-        return sign * owens_t_core(h, a, NODES_PRECISE)
+        return sign * owens_t_core(h, a, False)
     if math.isinf(a):
         return sign * 0.5 * q_tail(h)
     ah = a * h
     qh = q_tail(h)
     qah = q_tail(ah)
-    return sign * (0.5 * qh + 0.5 * qah - qh * qah - owens_t_core(ah, 1.0 / a, NODES_PRECISE))
+    return sign * (0.5 * qh + 0.5 * qah - qh * qah - owens_t_core(ah, 1.0 / a, False))
 
 
 @nb.njit(cache=True, fastmath=False)
-def edge_f(h: float, t: float, tab: np.ndarray) -> float:
+def edge_f(h: float, t: float, fast: bool) -> float:
     """``T(h, t / h)`` for ``h >= 0``, ``t >= 0`` (limit ``1/4`` for ``h -> 0``, ``t > 0``)."""
     if t <= h:
         if t <= 0.0:
             return 0.0
-        return owens_t_core(h, t / h, tab)
+        return owens_t_core(h, t / h, fast)
     qh = q_tail(h)
     qt = q_tail(t)
-    return 0.5 * qh + 0.5 * qt - qh * qt - owens_t_core(t, h / t, tab)
+    return 0.5 * qh + 0.5 * qt - qh * qt - owens_t_core(t, h / t, fast)
 
 
 @nb.njit(cache=True, fastmath=False)
-def _edge_same_sign(h: float, t1: float, t2: float, tab: np.ndarray) -> float:
+def _edge_same_sign(h: float, t1: float, t2: float, fast: bool) -> float:
     """``T(h, t2/h) - T(h, t1/h)`` for ``0 <= t1 <= t2``; cancellation-free when ``t1 > h``."""
     if t1 > h:
         # both ends use the a > 1 identity; the Q(h)/2 terms cancel analytically
         q1 = q_tail(t1)
         q2 = q_tail(t2)
-        c1, c2 = owens_t_core_pair(h, t1, t2, tab)
+        c1, c2 = owens_t_core_pair(h, t1, t2, fast)
         return (0.5 - q_tail(h)) * (q2 - q1) - c2 + c1
     if t2 <= h:
-        return owens_t_core_diff(h, t1 / h, t2 / h, tab)
-    return edge_f(h, t2, tab) - edge_f(h, t1, tab)
+        return owens_t_core_diff(h, t1 / h, t2 / h, fast)
+    return edge_f(h, t2, fast) - edge_f(h, t1, fast)
 
 
 @nb.njit(cache=True, fastmath=False)
-def edge_term(h: float, ta: float, tb: float, tab: np.ndarray, d2_cut: float) -> float:
+def edge_term(h: float, ta: float, tb: float, fast: bool, d2_cut: float) -> float:
     """Owen's T part of an edge: ``D = T(h, tb/h) - T(h, ta/h)`` for ``h >= 0``, ``ta <= tb``.
 
     The standard-normal mass of the triangle (origin, a, b), with ``h`` the distance of the edge
@@ -270,23 +277,23 @@ def edge_term(h: float, ta: float, tb: float, tab: np.ndarray, d2_cut: float) ->
     Since ``D = 1/(2 pi) int_ta^tb h exp(-(h^2 + t^2)/2) / (h^2 + t^2) dt <= exp(-d^2/2) / 2`` with
     ``d`` the distance from the origin to the edge segment, edges with ``d^2 >= 82`` (``D < 1e-18``)
     are returned as 0 without evaluation; ``d2_cut`` generalises the 82 (:data:`D2_CUT`, the
-    precise setting) to the kernels' error budget. ``tab`` is the node-count table of the Owen's T
-    rules (:data:`NODES_PRECISE` or :data:`NODES_FAST`).
+    precise setting) to the kernels' error budget. ``fast`` selects the node-count table of the
+    Owen's T rules (:data:`NODES_FAST`, else :data:`NODES_PRECISE`).
     """
     tmin = ta if ta > 0.0 else (-tb if tb < 0.0 else 0.0)
     if h * h + tmin * tmin >= d2_cut:
         return 0.0
     if ta >= 0.0:
-        return _edge_same_sign(h, ta, tb, tab)
+        return _edge_same_sign(h, ta, tb, fast)
     if tb <= 0.0:
-        return _edge_same_sign(h, -tb, -ta, tab)
+        return _edge_same_sign(h, -tb, -ta, fast)
     if tb > h and -ta > h:
         qh = q_tail(h)
         qa = q_tail(-ta)
         qb = q_tail(tb)
-        ca, cb = owens_t_core_pair(h, -ta, tb, tab)
+        ca, cb = owens_t_core_pair(h, -ta, tb, fast)
         return qh + 0.5 * (qa + qb) - qh * (qa + qb) - ca - cb
-    return edge_f(h, tb, tab) + edge_f(h, -ta, tab)
+    return edge_f(h, tb, fast) + edge_f(h, -ta, fast)
 
 
 @nb.njit(cache=True, fastmath=False)

@@ -30,10 +30,10 @@ _TWO_PI = 2.0 * math.pi
 
 
 @nb.njit(cache=True, fastmath=False)
-def polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int, tab: np.ndarray, d2_cut: float) -> float:
+def polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int, fast: bool, d2_cut: float) -> float:
     """Standard-normal mass of the CCW convex polygon ``(zx[:n], zy[:n])``, clipped to [0, 1].
 
-    ``tab``, ``d2_cut``: Owen's T node table and edge cut (:func:`riskplan.risk.owens_t.edge_term`).
+    ``fast``, ``d2_cut``: Owen's T node table flag and edge cut (:func:`riskplan.risk.owens_t.edge_term`).
     """
     acc = 0.0
     min_hs = math.inf
@@ -59,9 +59,9 @@ def polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int, tab: np.ndarray, d2_cut
         if hs < min_hs:
             min_hs = hs
         if hs > 0.0:
-            acc += edge_term(hs, ta, tb, tab, d2_cut)
+            acc += edge_term(hs, ta, tb, fast, d2_cut)
         elif hs < 0.0:
-            acc -= edge_term(-hs, ta, tb, tab, d2_cut)
+            acc -= edge_term(-hs, ta, tb, fast, d2_cut)
     if n_edges == 0:
         return 0.0
     if min_hs > 0.0:
@@ -69,7 +69,7 @@ def polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int, tab: np.ndarray, d2_cut
     elif min_hs < 0.0:
         p = -acc
     else:
-        p = _boundary_fan(zx, zy, n, tab, d2_cut)
+        p = _boundary_fan(zx, zy, n, fast, d2_cut)
     if p <= 0.0:
         return 0.0  # also turns -0.0 into 0.0
     if p > 1.0:
@@ -78,7 +78,7 @@ def polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int, tab: np.ndarray, d2_cut
 
 
 @nb.njit(cache=True, fastmath=False)
-def _boundary_fan(zx: np.ndarray, zy: np.ndarray, n: int, tab: np.ndarray, d2_cut: float) -> float:
+def _boundary_fan(zx: np.ndarray, zy: np.ndarray, n: int, fast: bool, d2_cut: float) -> float:
     """Explicit triangle-fan sum, used when the origin lies exactly on the boundary."""
     p = 0.0
     for k in range(n):
@@ -100,6 +100,6 @@ def _boundary_fan(zx: np.ndarray, zy: np.ndarray, n: int, tab: np.ndarray, d2_cu
         ta = ax * ux + ay * uy
         tb = bx * ux + by * uy
         h = abs(hs)
-        tri = (math.atan2(tb, h) - math.atan2(ta, h)) / _TWO_PI - edge_term(h, ta, tb, tab, d2_cut)
+        tri = (math.atan2(tb, h) - math.atan2(ta, h)) / _TWO_PI - edge_term(h, ta, tb, fast, d2_cut)
         p += tri if hs > 0.0 else -tri
     return p

@@ -5,7 +5,7 @@ import pytest
 
 from riskplan.risk import collision_probability
 from riskplan.risk.exact import FAST_RULES_MIN_TOL, error_budget
-from riskplan.risk.owens_t import D2_CUT, NODES_FAST, NODES_PRECISE
+from riskplan.risk.owens_t import D2_CUT
 
 
 def _scene(seed=0, c=60, t=12, m=5):
@@ -27,8 +27,8 @@ def _scene(seed=0, c=60, t=12, m=5):
 
 
 def test_budget_selects_rules():
-    assert error_budget(1e-12)[0] is NODES_FAST and error_budget(1e-12)[1] < D2_CUT
-    assert error_budget(FAST_RULES_MIN_TOL / 10) == (NODES_PRECISE, D2_CUT)
+    assert error_budget(1e-12)[0] is True and error_budget(1e-12)[1] < D2_CUT
+    assert error_budget(FAST_RULES_MIN_TOL / 10) == (False, D2_CUT)
 
 
 @pytest.mark.parametrize("tol", [1e-12, 1e-9, 1e-6])

@@ -71,14 +71,14 @@ def test_edge_term_all_branches(rules):
     the precise rules (<= 5e-16) and the kernels' fast rules (<= 1e-14 per Owen's T, so <= 2e-14)."""
     import numba as nb
 
-    from riskplan.risk.owens_t import D2_CUT, NODES_FAST, NODES_PRECISE, edge_term
+    from riskplan.risk.owens_t import D2_CUT, edge_term
 
-    tab, tol = (NODES_PRECISE, 5e-16) if rules == "precise" else (NODES_FAST, 2e-14)
+    fast, tol = (False, 5e-16) if rules == "precise" else (True, 2e-14)
 
     @nb.njit
     def run(h, ta, tb, out):
         for i in range(h.size):
-            out[i] = edge_term(h[i], ta[i], tb[i], tab, D2_CUT)
+            out[i] = edge_term(h[i], ta[i], tb[i], fast, D2_CUT)
 
     rng = np.random.default_rng(11)
     n = 20000
