@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
@@ -145,3 +146,37 @@ def test_rbfn_only_executes_the_primitive(tmp_path, model):
     res = HybridPlanner(HybridConfig(use_refinement=False), model=model).plan(_obs(sc))
     assert "refinement" not in res.timings and not res.fallback
     np.testing.assert_allclose(res.trajectory.states[0], sc.ego_initial)
+
+
+class _LeftWall:
+    """A road boundary double: a wall along y = 0.9 (the lane's left half is forbidden)."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def first_collision(self, center_xy, heading):
+        self.calls += 1
+        hit = np.flatnonzero(center_xy[:, 1] + 0.805 > 0.9 + 0.805)
+        return int(hit[0]) if hit.size else -1
+
+
+@pytest.mark.parametrize("refine", [True, False])
+def test_trajectories_touching_the_road_boundary_are_not_returned(tmp_path, model, refine):
+    """A parked car ahead makes the cheapest candidates pass it on the left; with a wall there the
+    planner returns a trajectory that stays right of it, or one that meets it only
+    ``boundary_min_contact`` steps ahead or later (and says so), or brakes; it counts what it dropped."""
+    sc = _scene(tmp_path, static_obstacles=[(40.0, 0.0)])
+    planner = HybridPlanner(HybridConfig(use_refinement=refine), model=model)
+    free = planner.plan(_obs(sc))
+    assert free.trajectory.states[:, 1].max() > 0.9        # unconstrained: it swerves left
+    wall = _LeftWall()
+    planner.reset(dataclasses.replace(sc, boundary=wall))
+    res = planner.plan(_obs(sc))
+    assert wall.calls > 0 and res.counts["rejected_boundary"] > 0
+    if not res.fallback:
+        y = res.trajectory.states[:, 1]
+        late = np.flatnonzero(y > 0.9)
+        assert late.size == 0 or (late[0] >= HybridConfig().boundary_min_contact and "late" in res.status)
+    planner.reset(sc)                                       # the real boundary: the swerve is fine
+    res = planner.plan(_obs(sc))
+    assert res.counts["rejected_boundary"] == 0

@@ -44,3 +44,25 @@ def test_cyclic_adjacency_is_detected():
 
     assert _adjacency_loops(Net([L(1, 2, None), L(2, 1, None)]))
     assert not _adjacency_loops(Net([L(1, 2, None), L(2, None, 1)]))
+
+
+def test_road_boundary_of_a_loaded_scenario_against_the_geometry(tmp_path):
+    """Oracle: the synthetic road spans y in [-1.75, 5.25] (two 3.5 m lanes); the ego box (width
+    1.61 m, heading 0) touches the boundary exactly when its side crosses an edge."""
+    from synthetic import straight_road_scenario
+
+    from riskplan.scenario import load_scenario
+
+    sc = load_scenario(straight_road_scenario(tmp_path / "s.xml"))
+    half = 0.5 * 1.61
+    ys = np.array([0.0, 3.5, 5.25 - half - 0.05, 5.25 - half + 0.05, -1.75 + half + 0.05, -1.75 + half - 0.05])
+    expect = [-1, -1, -1, 0, -1, 0]
+    for y, e in zip(ys, expect, strict=True):
+        xy = np.stack([np.linspace(60.0, 90.0, 31), np.full(31, y)], -1)
+        assert sc.boundary.first_collision(xy, np.zeros(31)) == e, y
+    # the index of the first touching pose, and the judge sees the same shapes
+    xy = np.stack([np.linspace(60.0, 90.0, 31), np.linspace(0.0, 6.0, 31)], -1)
+    k = sc.boundary.first_collision(xy, np.zeros(31))
+    assert xy[k, 1] + half > 5.25 and xy[k - 1, 1] + half <= 5.25 + 0.05
+    assert sc.judge.collision(xy[k], 0.0, 0) == "road boundary"
+    assert sc.judge.collision(xy[k - 3], 0.0, 0) is None

@@ -89,6 +89,15 @@ class HybridConfig:
     use_refinement : whether to refine at all (False gives the ``rbfn-only`` variant)
     torch_threads : threads of the network's inference (1: one planner per process/core)
     model_path : MP-RBFN checkpoint (None: $RISKPLAN_MODEL, else the one shipped in the package)
+    check_road_boundary : check the trajectory the planner is about to return against the map's
+        road boundary (the drivability checker's shapes, where the scenario provides them) over
+        its whole horizon and take the next candidate if it touches it (beyond the paper: the
+        lateral road bounds of the cost under-represent inner corners of sharp turns)
+    boundary_checks : primitives checked against the road boundary, in cost order, to find the
+        ``refine_attempts`` candidates that keep clear of it
+    boundary_min_contact : when none keeps clear, candidates whose first contact is at least this
+        many steps ahead are used (latest contact first; the planner replans long before it),
+        else the braking fallback
     """
 
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
@@ -99,3 +108,6 @@ class HybridConfig:
     use_refinement: bool = True
     torch_threads: int = 1
     model_path: str | None = None
+    check_road_boundary: bool = True
+    boundary_checks: int = 60
+    boundary_min_contact: int = 10

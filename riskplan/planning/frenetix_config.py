@@ -56,6 +56,8 @@ class FrenetixConfig:
         planning.yaml: 4.0; not stated in frenetix.md)
     replan_every : replanning period [steps] (3: Frenetix replays its stored plan in between)
     collision_chunk : ranked candidates collision-checked per vectorised batch (implementation detail)
+    check_road_boundary : also check candidates against the map's road boundary (the drivability
+        checker's shapes, as Frenetix's collision checker does), where the scenario provides it
     fallback_decel : deceleration of the braking fallback when no candidate is kinematically feasible
         [m/s^2] (project's braking_trajectory default)
     desired_velocity : target of the velocity-offset cost: "goal-timing" = Frenetix's velocity planner
@@ -85,6 +87,7 @@ class FrenetixConfig:
     low_vel_mode_threshold: float = 4.0
     replan_every: int = 3
     collision_chunk: int = 32
+    check_road_boundary: bool = True
     fallback_decel: float = 8.0
     desired_velocity: str = "goal-timing"
     velocity_clip: float = 5.0

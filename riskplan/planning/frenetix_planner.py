@@ -15,8 +15,9 @@ One planning cycle, as Frenetix's default configuration does it (see
    predicted mean occupancies (oriented boxes of the predicted centres and headings, separating-axis
    test) of the obstacles no faster than 2 m/s now (as Frenetix's ``collision_check_prediction``,
    which leaves moving obstacles to the prediction cost) and the road boundary (the four corners of
-   the ego box against the lateral road bounds ``RoadModel.lateral_bounds``); the first clean one
-   is taken;
+   the ego box against the lateral road bounds ``RoadModel.lateral_bounds``, then, as Frenetix's
+   collision checker holds the drivability checker's road-boundary obstacle, the ego box against
+   that boundary where the scenario provides it); the first clean one is taken;
 5. with none, Frenetix's stopping selection: the feasible candidate with the lowest end velocity,
    then the shortest end time, then the end offset closest to the current one; with no feasible
    candidate at all, the project's braking fallback.
@@ -150,6 +151,7 @@ class FrenetixPlanner:
         if abs(float(scenario.dt) - self.config.dt) > 1e-9:  # Frenetix samples in the scenario's own step
             self.config = dataclasses.replace(self.config, dt=float(scenario.dt))
         self._road = scenario.road
+        self._boundary = getattr(scenario, "boundary", None) if self.config.check_road_boundary else None
         self._cosys = frenetix.CoordinateSystemWrapper(np.ascontiguousarray(scenario.road.xy, dtype=np.float64))
         p, w = self.params, self.config.costs
         handler = frenetix.TrajectoryHandler(dt=self.config.dt)
@@ -281,6 +283,12 @@ class FrenetixPlanner:
                 hit = boxes_overlap(center[ci, ki], th[ci, ki], np.broadcast_to(np.array(p.size), (ci.size, 2)),
                                     o_xy[mi, ki], o_th[mi, ki], o_size[mi])
                 ok[np.unique(ci[hit])] = False
+        # the map's road boundary, in order, until the first candidate that keeps clear of it
+        if getattr(self, "_boundary", None) is not None:
+            for i in np.flatnonzero(ok):
+                if self._boundary.first_collision(center[i], th[i]) < 0:
+                    break
+                ok[i] = False
         return ok
 
     def _to_trajectory(self, cand: _Candidate, ego: np.ndarray, dt: float) -> Trajectory:

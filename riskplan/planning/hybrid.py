@@ -55,6 +55,17 @@ class HybridPlanner:
 
     def reset(self, scenario) -> None:
         self._road = scenario.road
+        self._boundary = getattr(scenario, "boundary", None) if self.config.check_road_boundary else None
+
+    def _first_contact(self, states: np.ndarray) -> int:
+        """First step at which the ego box along ``states`` (T, 5) (rear axle) touches the map's
+        road boundary, or -1 (also without a boundary)."""
+        if getattr(self, "_boundary", None) is None:
+            return -1
+        b = self.params.rear_axle_to_center
+        th = states[:, 4]
+        centre = states[:, :2] + b * np.stack([np.cos(th), np.sin(th)], -1)
+        return int(self._boundary.first_collision(centre, th))
 
     def _fallback(self, obs: Observation, reason: str, timings: dict, counts: dict) -> PlanResult:
         traj = braking_trajectory(obs.ego, obs.road, obs.dt, self.config.sampling.n_steps, params=self.params)
@@ -105,14 +116,40 @@ class HybridPlanner:
         counts["rejected_road"] = int(terms["off_road"].sum())
         t5 = time.perf_counter()
         timings["cost"] = t5 - t4
+        # candidates in cost order whose primitive keeps clear of the map's road boundary (at most
+        # boundary_checks of them are checked); if none does, those whose first contact is latest,
+        # if it is at least boundary_min_contact steps ahead (replanning goes on before it); else
+        # the braking fallback
+        cands, touching = [], []
+        for idx in order[: cfg.boundary_checks]:
+            if len(cands) >= cfg.refine_attempts:
+                break
+            k = self._first_contact(states[idx])
+            if k < 0:
+                cands.append(idx)
+            else:
+                touching.append((k, idx))
+        counts["rejected_boundary"] = len(touching)
+        min_contact = -1
+        if not cands:
+            touching.sort(key=lambda t: -t[0])                  # stable: cost order among equal steps
+            cands = [idx for k, idx in touching if k >= cfg.boundary_min_contact][: cfg.refine_attempts]
+            min_contact = cfg.boundary_min_contact
+        t6 = time.perf_counter()
+        timings["boundary"] = t6 - t5
+        if not cands:
+            timings["total"] = time.perf_counter() - t0
+            return self._fallback(obs, f"the {len(touching)} cheapest candidates touch the road boundary "
+                                  f"within {cfg.boundary_min_contact} steps", timings, counts)
+        late = "" if min_contact < 0 else ", touches the road boundary late: replanning before it"
         if not cfg.use_refinement:
-            best = states[order[0]]
+            best = states[cands[0]]
             traj = Trajectory(best, controls_from_states(best, obs.dt), obs.dt)
             timings["total"] = time.perf_counter() - t0
-            return PlanResult(traj, f"ok (P = {p_traj[order[0]]:.2e})", False, timings, counts)
+            return PlanResult(traj, f"ok (P = {p_traj[cands[0]]:.2e}{late})", False, timings, counts)
         failures = 0
         status = ""
-        for idx in order[: cfg.refine_attempts]:
+        for idx in cands:
             res = self.refiner.refine(ego, states[idx])
             if res.success and not terms["off_road"][idx]:
                 # the refined trajectory must stay on the road where its primitive did
@@ -121,14 +158,21 @@ class HybridPlanner:
                     status = "refined trajectory leaves the road"
                     continue
             if res.success:
-                timings["refinement"] = time.perf_counter() - t5
+                k = self._first_contact(res.states)
+                if k >= 0 and (min_contact < 0 or k < min_contact):
+                    failures += 1
+                    counts["rejected_boundary"] += 1
+                    status = "refined trajectory touches the road boundary"
+                    continue
+            if res.success:
+                timings["refinement"] = time.perf_counter() - t6
                 timings["total"] = time.perf_counter() - t0
                 counts["rejected_refinement"] = failures
                 traj = Trajectory(res.states, res.controls, obs.dt)
-                return PlanResult(traj, f"ok (P = {p_traj[idx]:.2e}, {res.status})", False, timings, counts)
+                return PlanResult(traj, f"ok (P = {p_traj[idx]:.2e}, {res.status}{late})", False, timings, counts)
             failures += 1
             status = res.status
-        timings["refinement"] = time.perf_counter() - t5
+        timings["refinement"] = time.perf_counter() - t6
         counts["rejected_refinement"] = failures
         timings["total"] = time.perf_counter() - t0
         return self._fallback(obs, f"refinement failed for {failures} candidates ({status})", timings, counts)

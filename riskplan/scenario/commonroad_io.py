@@ -175,39 +175,63 @@ def _contour_rectangles(net, width: float = 1e-5):
     return group
 
 
-class CommonRoadJudge:
-    """Judge hooks backed by the drivability checker and the planning problem's goal."""
+class RoadBoundary:
+    """The map's road boundary as the drivability checker builds it (``obb_rectangles``), for the
+    judge and for planners that check their trajectories against the real boundary."""
 
-    def __init__(self, cr_scenario, planning_problem, params: VehicleParams = BMW_320I) -> None:
+    def __init__(self, cr_scenario, params: VehicleParams = BMW_320I) -> None:
         from commonroad_dc.boundary.boundary import create_road_boundary_obstacle
-        from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import (
-            create_collision_checker,
-        )
 
-        self.cr_scenario = cr_scenario  # kept for drawing (draw_map)
-        self._cc = create_collision_checker(cr_scenario)
-        self.boundary_note = ""
+        self.note = ""
         if _adjacency_loops(cr_scenario.lanelet_network):
             # the checker's lane-section walk never ends on cyclic adjacencies (e.g.
             # ZAM_Tutorial-1_2_T-1): build the same contour rectangles from a shapely union
-            self._boundary = _contour_rectangles(cr_scenario.lanelet_network)
-            self.boundary_note = "road boundary built from the lanelet union (cyclic lanelet adjacency)"
+            self.shapes = _contour_rectangles(cr_scenario.lanelet_network)
+            self.note = "road boundary built from the lanelet union (cyclic lanelet adjacency)"
         else:
-            _, self._boundary = create_road_boundary_obstacle(cr_scenario, method="obb_rectangles")
-        self._goal = planning_problem.goal
+            _, self.shapes = create_road_boundary_obstacle(cr_scenario, method="obb_rectangles")
         self._params = params
-        self._slices: dict[int, object] = {}
 
-    def _rect(self, center_xy, heading):
+    def rect(self, center_xy, heading):
+        """The ego box at a centre position [m] and heading [rad] as a pycrcc RectOBB."""
         import commonroad_dc.pycrcc as pycrcc
 
         p = self._params
         return pycrcc.RectOBB(p.length / 2, p.width / 2, float(heading), float(center_xy[0]),
                               float(center_xy[1]))
 
+    def first_collision(self, center_xy: np.ndarray, heading: np.ndarray) -> int:
+        """Index of the first pose (centres (N, 2) [m], headings (N,) [rad]) whose ego box touches
+        the boundary, or -1."""
+        for k in range(len(heading)):
+            if self.shapes.collide(self.rect(center_xy[k], heading[k])):
+                return k
+        return -1
+
+
+class CommonRoadJudge:
+    """Judge hooks backed by the drivability checker and the planning problem's goal."""
+
+    def __init__(self, cr_scenario, planning_problem, params: VehicleParams = BMW_320I,
+                 boundary: RoadBoundary | None = None) -> None:
+        from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import (
+            create_collision_checker,
+        )
+
+        self.cr_scenario = cr_scenario  # kept for drawing (draw_map)
+        self._cc = create_collision_checker(cr_scenario)
+        self.boundary = boundary if boundary is not None else RoadBoundary(cr_scenario, params)
+        self.boundary_note = self.boundary.note
+        self._goal = planning_problem.goal
+        self._params = params
+        self._slices: dict[int, object] = {}
+
+    def _rect(self, center_xy, heading):
+        return self.boundary.rect(center_xy, heading)
+
     def collision(self, center_xy: np.ndarray, heading: float, time_step: int) -> str | None:
         rect = self._rect(center_xy, heading)
-        if self._boundary.collide(rect):
+        if self.boundary.shapes.collide(rect):
             return "road boundary"
         if time_step not in self._slices:
             self._slices[time_step] = self._cc.time_slice(int(time_step))
@@ -290,11 +314,12 @@ def load_scenario(path: str, params: VehicleParams = BMW_320I, config: RoadConfi
     th = init_vals[4]
     ego = np.array([init_vals[0] - b * math.cos(th), init_vals[1] - b * math.sin(th),
                     init_vals[2], init_vals[3], th])
-    judge = CommonRoadJudge(cr_scenario, pp, params)
-    if judge.boundary_note:
-        notes.append(judge.boundary_note)
+    boundary = RoadBoundary(cr_scenario, params)
+    judge = CommonRoadJudge(cr_scenario, pp, params, boundary)
+    if boundary.note:
+        notes.append(boundary.note)
     return Scenario(str(cr_scenario.scenario_id), path, dt, ego, goal, road, obstacles, judge, max_steps,
-                    tuple(notes))
+                    tuple(notes), boundary)
 
 
 def _drop_ego_copies(cr_scenario, init, params: VehicleParams) -> list[str]:

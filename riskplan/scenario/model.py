@@ -80,6 +80,15 @@ class JudgeHooks(Protocol):
         ...
 
 
+class RoadBoundaryHooks(Protocol):
+    """The map's road boundary (provided by the CommonRoad adapter; the judge uses the same shapes)."""
+
+    def first_collision(self, center_xy: np.ndarray, heading: np.ndarray) -> int:
+        """Index of the first pose whose ego box (centre (N, 2) [m], heading (N,) [rad]) touches
+        the road boundary, or -1."""
+        ...
+
+
 @dataclass(frozen=True)
 class Scenario:
     """Everything a closed-loop run needs.
@@ -96,6 +105,8 @@ class Scenario:
     judge : JudgeHooks
     max_steps : run length before the time limit (1.7 x the goal's latest step)
     notes : what the adapter changed or noticed while loading (e.g. removed ego copies)
+    boundary : the road boundary as the drivability checker builds it (planners may check their
+        trajectories against it; None where a scenario is built without one)
     """
 
     scenario_id: str
@@ -108,3 +119,4 @@ class Scenario:
     judge: JudgeHooks
     max_steps: int
     notes: tuple[str, ...] = ()
+    boundary: RoadBoundaryHooks | None = None

@@ -89,3 +89,47 @@ def test_hard_collision_check_leaves_fast_obstacles_to_the_prediction_cost():
     assert FrenetixPlanner()._checked_obstacles(pred).tolist() == [True, True, False]
     everything = FrenetixPlanner(FrenetixConfig(collision_check_max_speed=float("inf")))
     assert everything._checked_obstacles(pred).all()
+
+
+def test_candidates_touching_the_road_boundary_are_skipped(tmp_path):
+    """A boundary double across the road 2 m short of where the free plan ends: the chosen
+    candidate stops short of it (a slower one, or the stopping candidate); with the scenario's real
+    boundary the check changes nothing on this straight road."""
+    import dataclasses
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from synthetic import straight_road_scenario
+
+    sc = load_scenario(straight_road_scenario(tmp_path / "s.xml", ego_v=10.0))
+    pred = build_predictor("ground-truth").predict(sc.obstacles, 0, 30, sc.dt)
+    obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
+    b = BMW_320I.rear_axle_to_center
+
+    def centre_x(states):
+        return states[:, 0] + b * np.cos(states[:, 4])
+
+    planner = build_planner("frenetix")
+    planner.reset(sc)
+    free = planner.plan(obs)
+    assert free.status == "ok"
+    x_wall = centre_x(free.trajectory.states).max() - 2.0
+
+    class Wall:
+        calls = 0
+
+        def first_collision(self, center_xy, heading):
+            Wall.calls += 1
+            hit = np.flatnonzero(center_xy[:, 0] > x_wall)
+            return int(hit[0]) if hit.size else -1
+
+    planner = build_planner("frenetix")
+    planner.reset(dataclasses.replace(sc, boundary=Wall()))
+    res = planner.plan(obs)
+    assert Wall.calls > 1 and res.counts["collision_rejected"] > 0
+    assert res.fallback or centre_x(res.trajectory.states).max() <= x_wall
+    unchecked = build_planner("frenetix")
+    unchecked.config = dataclasses.replace(unchecked.config, check_road_boundary=False)
+    unchecked.reset(sc)
+    np.testing.assert_allclose(unchecked.plan(obs).trajectory.states, free.trajectory.states)
