@@ -201,7 +201,7 @@ def main() -> None:
         f"Machine: {info_before['model']}, nproc {info_before['nproc']}, Python {info_before['python']}; "
         f"date {date}.",
         f"Load before: `{info_before['uptime']}`; after: `{info_after['uptime']}` "
-        "(a background dataset generator at nice 10 may share the CPUs; medians of the repeats, "
+        "(other processes may share the CPUs; medians of the repeats, "
         "CPU = thread CPU time; with the load above, CPU time is inflated too, by sharing the cores' "
         "caches and execution units).",
         "",
