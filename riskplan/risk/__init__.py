@@ -17,16 +17,21 @@ set mirrored, i.e. the region for ``p_e - p_o``; for footprints not centred on t
 point (rear axle) only the first pairing is right for ``r = p_o - p_e`` (checked by Monte Carlo in
 tests/risk/test_montecarlo.py).
 
-This subpackage imports numba; ``import riskplan`` alone does not.
+This subpackage imports numba; ``import riskplan`` alone does not. Its numba cache is refreshed
+when any of its sources changes (:mod:`riskplan.risk.cache_guard`).
 """
 
 from .aggregate import aggregate_steps, trajectory_collision_probability
 from .approx import gauss_legendre_probability, mahalanobis_distance, mahalanobis_probability
+from .cache_guard import refresh as _refresh_cache
 from .exact import DEFAULT_PRUNE_TOL, collision_probability, collision_probability_polygon
 from .footprint import rectangle_polygon
 from .minkowski import minkowski_collision_region
 from .montecarlo import monte_carlo_probability, polygons_overlap
 from .owens_t import owens_t
+
+# numba loads and compiles lazily, at a kernel's first call: refreshing here comes before that
+_refresh_cache()
 
 __all__ = [
     "DEFAULT_PRUNE_TOL",
