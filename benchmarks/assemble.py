@@ -15,7 +15,7 @@ HERE = Path(__file__).resolve().parent
 ORDER = [
     ("summary.md", "Summary"),
     ("planner_timing.md", "Planning-cycle time (hybrid vs Frenetix's C++ core)"),
-    ("closed_loop.md", "Closed loop on quick-50 and dev-200"),
+    ("closed_loop.md", "Closed loop on quick-50 and dev-600"),
     ("risk.md", "Collision probability"),
     ("primitives.md", "MP-RBFN: data set, accuracy, inference"),
     ("bench.md", "Benchmark runner, Frenetix baseline and report"),
