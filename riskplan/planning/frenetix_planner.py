@@ -138,6 +138,7 @@ class FrenetixPlanner:
         self.params = params
         self.replan_every = self.config.replan_every
         self._road = None
+        self._boundary = None  # the scenario's road boundary, set by reset()
         self._cosys = None
         self._handler = None
         self._last: tuple[int, np.ndarray] | None = None  # (time step, planned accelerations) of the last plan
@@ -284,7 +285,7 @@ class FrenetixPlanner:
                                     o_xy[mi, ki], o_th[mi, ki], o_size[mi])
                 ok[np.unique(ci[hit])] = False
         # the map's road boundary, in order, until the first candidate that keeps clear of it
-        if getattr(self, "_boundary", None) is not None:
+        if self._boundary is not None:
             for i in np.flatnonzero(ok):
                 if self._boundary.first_collision(center[i], th[i]) < 0:
                     break

@@ -17,7 +17,7 @@ from riskplan.planning.cost import cost_terms, road_excess
 from riskplan.planning.fallback import braking_trajectory
 from riskplan.planning.refine import build_refiner, controls_from_states
 from riskplan.planning.registry import register
-from riskplan.planning.risk_eval import pose_risk, trajectory_risk
+from riskplan.planning.risk_eval import footprint_centers, pose_risk, trajectory_risk
 from riskplan.planning.sampling import sample_goals
 from riskplan.types import Observation, PlanResult, Trajectory
 from riskplan.vehicle.params import BMW_320I, VehicleParams
@@ -50,6 +50,7 @@ class HybridPlanner:
 
         torch.set_num_threads(config.torch_threads)  # one planner per process: no thread contention
         self.refiner = refiner
+        self._boundary = None  # the scenario's road boundary, set by reset()
         if self.refiner is None and config.use_refinement:
             self.refiner = build_refiner(config.refine_backend, config.refine, params)
 
@@ -60,12 +61,10 @@ class HybridPlanner:
     def _first_contact(self, states: np.ndarray) -> int:
         """First step at which the ego box along ``states`` (T, 5) (rear axle) touches the map's
         road boundary, or -1 (also without a boundary)."""
-        if getattr(self, "_boundary", None) is None:
+        if self._boundary is None:
             return -1
-        b = self.params.rear_axle_to_center
         th = states[:, 4]
-        centre = states[:, :2] + b * np.stack([np.cos(th), np.sin(th)], -1)
-        return int(self._boundary.first_collision(centre, th))
+        return int(self._boundary.first_collision(footprint_centers(states[:, :2], th, self.params), th))
 
     def _fallback(self, obs: Observation, reason: str, timings: dict, counts: dict) -> PlanResult:
         traj = braking_trajectory(obs.ego, obs.road, obs.dt, self.config.sampling.n_steps, params=self.params)
@@ -151,27 +150,26 @@ class HybridPlanner:
         status = ""
         for idx in cands:
             res = self.refiner.refine(ego, states[idx])
-            if res.success and not terms["off_road"][idx]:
-                # the refined trajectory must stay on the road where its primitive did
-                if road_excess(res.states[None], road, cfg.cost.road_margin, p).max() > 0.0:
-                    failures += 1
-                    status = "refined trajectory leaves the road"
-                    continue
-            if res.success:
-                k = self._first_contact(res.states)
-                if k >= 0 and (min_contact < 0 or k < min_contact):
-                    failures += 1
-                    counts["rejected_boundary"] += 1
-                    status = "refined trajectory touches the road boundary"
-                    continue
-            if res.success:
-                timings["refinement"] = time.perf_counter() - t6
-                timings["total"] = time.perf_counter() - t0
-                counts["rejected_refinement"] = failures
-                traj = Trajectory(res.states, res.controls, obs.dt)
-                return PlanResult(traj, f"ok (P = {p_traj[idx]:.2e}, {res.status}{late})", False, timings, counts)
-            failures += 1
-            status = res.status
+            if not res.success:
+                failures += 1
+                status = res.status
+                continue
+            # the refined trajectory must stay on the road where its primitive did
+            if not terms["off_road"][idx] and road_excess(res.states[None], road, cfg.cost.road_margin, p).max() > 0.0:
+                failures += 1
+                status = "refined trajectory leaves the road"
+                continue
+            k = self._first_contact(res.states)
+            if k >= 0 and (min_contact < 0 or k < min_contact):
+                failures += 1
+                counts["rejected_boundary"] += 1
+                status = "refined trajectory touches the road boundary"
+                continue
+            timings["refinement"] = time.perf_counter() - t6
+            timings["total"] = time.perf_counter() - t0
+            counts["rejected_refinement"] = failures
+            traj = Trajectory(res.states, res.controls, obs.dt)
+            return PlanResult(traj, f"ok (P = {p_traj[idx]:.2e}, {res.status}{late})", False, timings, counts)
         timings["refinement"] = time.perf_counter() - t6
         counts["rejected_refinement"] = failures
         timings["total"] = time.perf_counter() - t0

@@ -221,16 +221,12 @@ class CommonRoadJudge:
         self.cr_scenario = cr_scenario  # kept for drawing (draw_map)
         self._cc = create_collision_checker(cr_scenario)
         self.boundary = boundary if boundary is not None else RoadBoundary(cr_scenario, params)
-        self.boundary_note = self.boundary.note
         self._goal = planning_problem.goal
         self._params = params
         self._slices: dict[int, object] = {}
 
-    def _rect(self, center_xy, heading):
-        return self.boundary.rect(center_xy, heading)
-
     def collision(self, center_xy: np.ndarray, heading: float, time_step: int) -> str | None:
-        rect = self._rect(center_xy, heading)
+        rect = self.boundary.rect(center_xy, heading)
         if self.boundary.shapes.collide(rect):
             return "road boundary"
         if time_step not in self._slices:

@@ -195,10 +195,9 @@ def test_cli_list_file_and_replan_default(tmp_path, scen_dir, capsys):
     assert rows["frenetix"]["outcome"] in ("success", "collision", "time_limit"), rows["frenetix"]["detail"]
 
 
-@pytest.mark.slow
-def test_killed_run_resumes_without_duplicates(tmp_path, scen_dir):
-    import os
-    import signal
+def _start_bench_until_first_row(tmp_path, scen_dir):
+    """Start ``riskplan bench`` (follow, frenetix; one worker) in a session of its own and wait until
+    its first row is written; returns (process, command, output folder)."""
     import subprocess
     import sys
 
@@ -210,6 +209,16 @@ def test_killed_run_resumes_without_duplicates(tmp_path, scen_dir):
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and (not table.is_file() or len(table.read_text().splitlines()) < 2):
         time.sleep(0.2)
+    return proc, cmd, out
+
+
+@pytest.mark.slow
+def test_killed_run_resumes_without_duplicates(tmp_path, scen_dir):
+    import os
+    import signal
+    import subprocess
+
+    proc, cmd, out = _start_bench_until_first_row(tmp_path, scen_dir)
     os.killpg(proc.pid, signal.SIGKILL)  # the runner and its worker, mid-job
     proc.wait()
     done = len(_rows(out))
@@ -224,16 +233,8 @@ def test_sigterm_stops_the_workers_and_the_run_resumes(tmp_path, scen_dir):
     import os
     import signal
     import subprocess
-    import sys
 
-    out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "riskplan.cli", "bench", "--scenarios", str(scen_dir), "--planners",
-           "follow,frenetix", "--workers", "1", "--out", str(out), "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    table = out / "results.csv"
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline and (not table.is_file() or len(table.read_text().splitlines()) < 2):
-        time.sleep(0.2)
+    proc, cmd, out = _start_bench_until_first_row(tmp_path, scen_dir)
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=60) == 130
     deadline = time.monotonic() + 20
