@@ -26,12 +26,19 @@ def main() -> int:
     ap.add_argument("--exclude", default=None, help="a list file of names to leave out")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    with open(args.index, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    skip = set()
-    if args.exclude:
-        with open(args.exclude) as fh:
-            skip = {line.strip() for line in fh if line.strip()}
+    try:
+        with open(args.index, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        skip = set()
+        if args.exclude:
+            with open(args.exclude) as fh:
+                skip = {line.strip() for line in fh if line.strip()}
+    except OSError as exc:
+        print(f"sample_list: {exc}", file=sys.stderr)
+        return 2
+    if rows and not {"filename", "map_name"} <= set(rows[0]):
+        print(f"sample_list: {args.index} has no filename / map_name columns (not a dev.csv index)", file=sys.stderr)
+        return 2
     rows = [r for r in rows if r["filename"] not in skip]
     if args.count <= 0 or args.count > len(rows):
         print(f"sample_list: count must lie in 1..{len(rows)}", file=sys.stderr)

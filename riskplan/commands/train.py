@@ -46,6 +46,10 @@ def _train(args: argparse.Namespace) -> int:
     from riskplan.primitives.network import NetworkConfig
     from riskplan.primitives.train import TrainConfig, train_and_save
 
+    try:  # before the (large) data set is read
+        net_cfg = NetworkConfig(n_kernels=args.kernels, rank=args.rank)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
     try:
         data = load_dataset(args.data, max_shards=args.max_shards)
     except FileNotFoundError as exc:
@@ -68,7 +72,7 @@ def _train(args: argparse.Namespace) -> int:
             raise UserError(str(exc)) from exc
         init = init_model.net
         _log(f"continuing from {args.init}")
-    res = train_and_save(data, args.out, cfg, NetworkConfig(n_kernels=args.kernels, rank=args.rank), str(args.data),
+    res = train_and_save(data, args.out, cfg, net_cfg, str(args.data),
                          log=_log, progress=not args.no_progress, init=init,
                          init_meta=init_model.meta if args.init else None)
     print(json.dumps(res["metrics"]["network"]))

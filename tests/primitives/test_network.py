@@ -213,3 +213,23 @@ def test_import_is_lazy():
             "print('casadi' in sys.modules, 'torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--rank", "500"], "rank"),
+    (["--rank", "-1"], "--rank"),
+    (["--kernels", "0"], "--kernels"),
+])
+def test_train_bad_options_are_one_line_and_exit_2(tmp_path, capsys, argv, message):
+    from riskplan.cli import main
+
+    code = main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "m.pt"), *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and message in err[0]
+
+
+def test_train_missing_data_is_one_line_and_exit_2(tmp_path, capsys):
+    from riskplan.cli import main
+
+    assert main(["train", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "m.pt")]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
