@@ -24,6 +24,14 @@ Method (own derivation, no external code):
   ``Q = 1 - Phi`` (upper normal tail, from ``erfc``, so small tails keep relative accuracy).
 * ``a < 0`` or ``h < 0``: ``T`` is odd in ``a`` and even in ``h``.
 
+The collision-probability kernels at their default error budget take the fast path
+(:func:`edge_term` with ``fast``): the :data:`NODES_FAST` node counts, each ``exp(-x^2/2)`` an edge
+needs computed once and shared by the Owen's T rules and the normal tails, ``Q(x) = exp(-x^2/2)
+R(x)`` from a short polynomial (:mod:`riskplan.risk.mills`) instead of ``erfc``, and exp called
+straight from the C library (:mod:`riskplan.risk.libm_exp`). Together 16 % less time on the
+planning batch than the same rules with ``erfc`` and numba's exp (BENCHMARKS.md). The public
+:func:`owens_t` and the precise path are unchanged.
+
 All functions here are scalar ``@njit`` functions meant to be inlined into the fused kernels of
 :mod:`riskplan.risk.exact`; :func:`owens_t` is a small vectorised wrapper used by the tests.
 """
@@ -34,6 +42,9 @@ import math
 
 import numba as nb
 import numpy as np
+
+from .libm_exp import exp as libm_exp
+from .mills import q_tail_e
 
 __all__ = ["owens_t", "H_CUT"]
 
@@ -266,6 +277,153 @@ def _edge_same_sign(h: float, t1: float, t2: float, fast: bool) -> float:
     return edge_f(h, t2, fast) - edge_f(h, t1, fast)
 
 
+# --- fast rules with shared exponentials ------------------------------------------------------
+# The kernels' default path: NODES_FAST node counts, and every exp(-x^2/2) an edge needs is
+# computed once and shared between the Owen's T rule (its factor exp(-p^2/2)) and the normal tail
+# Q(x) = exp(-x^2/2) R(x) (:func:`riskplan.risk.mills.q_tail_e`, a short polynomial instead of erfc);
+# exp is called straight from the C library (:mod:`riskplan.risk.libm_exp`).
+
+
+@nb.njit(cache=True, fastmath=False, inline="always")
+def _finish_e(p: float, a: float, s0: float, s1: float, e: float) -> float:
+    """:func:`_finish` with ``e = exp(-p^2/2)`` given."""
+    if p < _H_SPLIT:
+        return (math.atan(a) - a * s0 + a * e * s1) / _TWO_PI
+    return a * e * s1 / _TWO_PI
+
+
+@nb.njit(cache=True, fastmath=False)
+def _core_e(h: float, a: float, eh: float) -> float:
+    """:func:`owens_t_core` (fast rules) with ``eh = exp(-h^2/2)`` given."""
+    if h >= H_CUT or a <= 0.0:
+        return 0.0
+    n = _n_nodes(h, a, True)
+    aa = a * a
+    c = 0.5 * (h * a) * (h * a)
+    s0 = 0.0
+    s1 = 0.0
+    for i in range(n):
+        x2 = _GL_X2[n, i]
+        r = _GL_W[n, i] / (1.0 + aa * x2)
+        s0 += r
+        s1 += r * libm_exp(-c * x2)
+    return _finish_e(h, a, s0, s1, eh)
+
+
+@nb.njit(cache=True, fastmath=False)
+def _core_pair_e(q: float, p1: float, p2: float, e1: float, e2: float) -> tuple[float, float]:
+    """:func:`owens_t_core_pair` (fast rules) with ``e1, e2 = exp(-p1^2/2), exp(-p2^2/2)`` given."""
+    if q <= 0.0:
+        return 0.0, 0.0
+    on1 = p1 < H_CUT
+    on2 = p2 < H_CUT
+    if not (on1 or on2):
+        return 0.0, 0.0
+    a1 = q / p1
+    a2 = q / p2
+    n = 0
+    if on1:
+        n = _n_nodes(p1, a1, True)
+    if on2:
+        n2 = _n_nodes(p2, a2, True)
+        if n2 > n:
+            n = n2
+    c = 0.5 * q * q
+    aa1 = a1 * a1
+    aa2 = a2 * a2
+    s01 = 0.0
+    s11 = 0.0
+    s02 = 0.0
+    s12 = 0.0
+    for i in range(n):
+        x2 = _GL_X2[n, i]
+        w = _GL_W[n, i]
+        g = libm_exp(-c * x2)
+        y1 = 1.0 + aa1 * x2
+        y2 = 1.0 + aa2 * x2
+        wi = w / (y1 * y2)
+        r1 = wi * y2
+        r2 = wi * y1
+        s01 += r1
+        s11 += r1 * g
+        s02 += r2
+        s12 += r2 * g
+    t1 = _finish_e(p1, a1, s01, s11, e1) if on1 else 0.0
+    t2 = _finish_e(p2, a2, s02, s12, e2) if on2 else 0.0
+    return t1, t2
+
+
+@nb.njit(cache=True, fastmath=False)
+def _core_diff_e(h: float, a1: float, a2: float, eh: float) -> float:
+    """:func:`owens_t_core_diff` (fast rules) with ``eh = exp(-h^2/2)`` given."""
+    if h >= H_CUT or a2 <= a1:
+        return 0.0
+    n = _n_nodes(h, a2, True)
+    lam = 0.5 * h * h
+    ln = a2 - a1
+    s0 = 0.0
+    s1 = 0.0
+    for i in range(n):
+        x = a1 + ln * _GL_X1[n, i]
+        xx = x * x
+        r = _GL_W[n, i] / (1.0 + xx)
+        s0 += r
+        s1 += r * libm_exp(-lam * xx)
+    if h < _H_SPLIT:
+        return (math.atan(ln / (1.0 + a1 * a2)) - ln * s0 + ln * eh * s1) / _TWO_PI
+    return ln * eh * s1 / _TWO_PI
+
+
+@nb.njit(cache=True, fastmath=False)
+def _edge_f_e(h: float, t: float, eh: float, et: float) -> float:
+    """:func:`edge_f` (fast rules) with ``eh, et = exp(-h^2/2), exp(-t^2/2)`` given (``et`` is
+    only read when ``t > h``)."""
+    if t <= h:
+        if t <= 0.0:
+            return 0.0
+        return _core_e(h, t / h, eh)
+    qh = q_tail_e(h, eh)
+    qt = q_tail_e(t, et)
+    return 0.5 * qh + 0.5 * qt - qh * qt - _core_e(t, h / t, et)
+
+
+@nb.njit(cache=True, fastmath=False)
+def _edge_same_sign_e(h: float, t1: float, t2: float, eh: float) -> float:
+    """:func:`_edge_same_sign` (fast rules, shared exponentials), ``eh = exp(-h^2/2)``."""
+    if t2 <= h:
+        return _core_diff_e(h, t1 / h, t2 / h, eh)
+    e2 = libm_exp(-0.5 * t2 * t2)
+    if t1 > h:
+        e1 = libm_exp(-0.5 * t1 * t1)
+        q1 = q_tail_e(t1, e1)
+        q2 = q_tail_e(t2, e2)
+        c1, c2 = _core_pair_e(h, t1, t2, e1, e2)
+        return (0.5 - q_tail_e(h, eh)) * (q2 - q1) - c2 + c1
+    if t1 <= 0.0:
+        return _edge_f_e(h, t2, eh, e2)
+    return _edge_f_e(h, t2, eh, e2) - _core_e(h, t1 / h, eh)
+
+
+@nb.njit(cache=True, fastmath=False)
+def _edge_term_fast(h: float, ta: float, tb: float) -> float:
+    """:func:`edge_term` after the cut, fast rules with shared exponentials."""
+    eh = libm_exp(-0.5 * h * h)
+    if ta >= 0.0:
+        return _edge_same_sign_e(h, ta, tb, eh)
+    if tb <= 0.0:
+        return _edge_same_sign_e(h, -tb, -ta, eh)
+    # exp(-t^2/2) only for ends beyond the foot point (t > h): the others do not use it
+    eb = libm_exp(-0.5 * tb * tb) if tb > h else 0.0
+    ea = libm_exp(-0.5 * ta * ta) if -ta > h else 0.0
+    if tb > h and -ta > h:
+        qh = q_tail_e(h, eh)
+        qa = q_tail_e(-ta, ea)
+        qb = q_tail_e(tb, eb)
+        ca, cb = _core_pair_e(h, -ta, tb, ea, eb)
+        return qh + 0.5 * (qa + qb) - qh * (qa + qb) - ca - cb
+    return _edge_f_e(h, tb, eh, eb) + _edge_f_e(h, -ta, eh, ea)
+
+
 @nb.njit(cache=True, fastmath=False)
 def edge_term(h: float, ta: float, tb: float, fast: bool, d2_cut: float) -> float:
     """Owen's T part of an edge: ``D = T(h, tb/h) - T(h, ta/h)`` for ``h >= 0``, ``ta <= tb``.
@@ -283,6 +441,8 @@ def edge_term(h: float, ta: float, tb: float, fast: bool, d2_cut: float) -> floa
     tmin = ta if ta > 0.0 else (-tb if tb < 0.0 else 0.0)
     if h * h + tmin * tmin >= d2_cut:
         return 0.0
+    if fast:
+        return _edge_term_fast(h, ta, tb)
     if ta >= 0.0:
         return _edge_same_sign(h, ta, tb, fast)
     if tb <= 0.0:
