@@ -26,6 +26,7 @@ import numpy as np  # noqa: E402
 from riskplan.risk import (  # noqa: E402
     collision_probability,
     gauss_legendre_probability,
+    libm_exp,
     mahalanobis_probability,
 )
 
@@ -230,7 +231,10 @@ def main() -> None:
         f"{thr} threads. Its cost is dominated by the pairs the bound cannot prune: "
         f"{1e6 * cpu_of['exact (no pair prunable) / near pairs, sigma 0.3-1.5 m'] / 60000:.2f} us per close pair "
         "(sigma 0.3-1.5 m), about 6 edges per pair within reach of the mean, two Owen's T evaluations "
-        "(4-11 Gauss-Legendre nodes each) and about three erfc calls per edge.",
+        "(4-11 Gauss-Legendre nodes each) and up to three normal tails per edge. The default (fast) path "
+        "computes each exp(-x^2/2) of an edge once and shares it between the Owen's T rules and the tails "
+        "(a Mills-ratio polynomial instead of erfc), and calls exp straight from the C library "
+        f"(riskplan.risk.libm_exp: {libm_exp.SOURCE}).",
         "- In 'raw' mode every pair gets its Minkowski sum, Cholesky factor and all edges; only edge terms "
         "below the budget's edge cut are skipped (1e-12/64 by default, 1e-18 with the precise rules).",
         "",
