@@ -21,7 +21,14 @@ def add_parser(subparsers) -> None:
     p.add_argument("--kernels", type=int, default=2048, help="number of kernels K (default 2048)")
     p.add_argument("--rank", type=int, default=64,
                    help="rank of the factorised output layer (default 64; 0: full W as in the paper)")
-    p.add_argument("--no-mirror", action="store_true", help="do not add mirror images")
+    p.add_argument("--no-fold", action="store_true",
+                   help="do not fold the mirror symmetry (default: queries with yf < 0 are mirrored)")
+    p.add_argument("--v0-edges", default="7,14,21",
+                   help="inner speed-bin edges [m/s], comma separated, one expert per bin "
+                        "(default 7,14,21; empty: one bin). With --no-fold and no edges: one MP-RBFN "
+                        "as in the paper")
+    p.add_argument("--no-mirror", action="store_true",
+                   help="do not add mirror images (only used with --no-fold)")
     p.add_argument("--max-shards", type=int, default=None, help="use only the first shards")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
@@ -44,12 +51,17 @@ def _train(args: argparse.Namespace) -> int:
 
     from riskplan.primitives.dataset import load_dataset
     from riskplan.primitives.network import NetworkConfig
+    from riskplan.primitives.piecewise import PiecewiseConfig
     from riskplan.primitives.train import TrainConfig, train_and_save
 
     try:  # before the (large) data set is read
         net_cfg = NetworkConfig(n_kernels=args.kernels, rank=args.rank)
+        edges = tuple(float(x) for x in args.v0_edges.split(",") if x.strip())
+        pw = PiecewiseConfig(fold=not args.no_fold, v0_edges=edges)
     except ValueError as exc:
-        raise UserError(str(exc)) from None
+        raise UserError(f"--kernels/--rank/--v0-edges: {exc}") from None
+    if not pw.fold and pw.n_experts == 1:
+        pw = None
     try:
         data = load_dataset(args.data, max_shards=args.max_shards)
     except FileNotFoundError as exc:
@@ -71,9 +83,10 @@ def _train(args: argparse.Namespace) -> int:
         except (FileNotFoundError, ValueError) as exc:
             raise UserError(str(exc)) from exc
         init = init_model.net
+        pw = getattr(init, "pw", None)       # a warm start keeps the checkpoint's fold and bins
         _log(f"continuing from {args.init}")
     res = train_and_save(data, args.out, cfg, net_cfg, str(args.data),
                          log=_log, progress=not args.no_progress, init=init,
-                         init_meta=init_model.meta if args.init else None)
+                         init_meta=init_model.meta if args.init else None, piecewise=pw)
     print(json.dumps(res["metrics"]["network"]))
     return 0

@@ -1,7 +1,8 @@
 """Loading and querying a trained MP-RBFN: ``load_model()`` and ``MPRBFNModel.predict``.
 
 The checkpoint (a ``torch.save`` dictionary, default ``riskplan/data/mprbfn.pt``) is
-self-describing: network configuration, parameters, normalisation, the training domain
+self-describing: network configuration (with the fold and speed bins of a piecewise network,
+:mod:`riskplan.primitives.piecewise`), parameters, normalisation, the training domain
 (:class:`riskplan.primitives.domain.Domain`), the data set it was trained on (count, hash,
 generation statistics) and the held-out metrics.
 """
@@ -74,7 +75,8 @@ class MPRBFNModel:
 
     Attributes
     ----------
-    net : riskplan.primitives.network.MPRBFN (float32, eval mode)
+    net : riskplan.primitives.network.MPRBFN or riskplan.primitives.piecewise.PiecewiseMPRBFN
+        (float32, eval mode)
     domain : Domain  the training domain (stored in the checkpoint)
     meta : dict  everything else the checkpoint holds (data set, metrics, training)
     last_in_domain : ndarray of bool or None  mask of the last :meth:`predict` call
@@ -82,11 +84,13 @@ class MPRBFNModel:
 
     def __init__(self, net, domain: Domain, meta: dict) -> None:
         from riskplan.primitives.network import FusedMPRBFN
+        from riskplan.primitives.piecewise import FusedPiecewiseMPRBFN, PiecewiseMPRBFN
 
         self.net = net.float().eval()
         self.domain = domain
         self.meta = meta
-        self._fused = FusedMPRBFN(self.net)
+        self._fused = (FusedPiecewiseMPRBFN(self.net) if isinstance(self.net, PiecewiseMPRBFN)
+                       else FusedMPRBFN(self.net))
         self.last_in_domain: np.ndarray | None = None
 
     @property
@@ -160,6 +164,9 @@ def save_checkpoint(path: str | Path, net, domain: Domain, meta: dict) -> str:
     import torch
 
     state = {k: v.detach().cpu().float().clone() for k, v in net.state_dict().items()}
+    pw = getattr(net, "pw", None)
+    if pw is not None:
+        meta = dict(meta, piecewise=pw.to_dict())
     blob = dict(format=CHECKPOINT_FORMAT, kind="MP-RBFN", network_config=net.cfg.to_dict(),
                 state_dict=state, domain=domain.to_dict(),
                 state_names=("x", "y", "v", "delta", "theta"),
@@ -183,6 +190,7 @@ def load_model(path: str | Path | None = None) -> MPRBFNModel:
     import torch
 
     from riskplan.primitives.network import MPRBFN, NetworkConfig
+    from riskplan.primitives.piecewise import PiecewiseConfig, PiecewiseMPRBFN
 
     path = Path(path) if path is not None else default_checkpoint_path()
     if not path.exists():
@@ -190,7 +198,9 @@ def load_model(path: str | Path | None = None) -> MPRBFNModel:
     blob = torch.load(path, map_location="cpu", weights_only=False)
     if blob.get("kind") != "MP-RBFN" or blob.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not an MP-RBFN checkpoint of format {CHECKPOINT_FORMAT}")
-    net = MPRBFN(NetworkConfig.from_dict(blob["network_config"]))
+    cfg = NetworkConfig.from_dict(blob["network_config"])
+    pw = blob.get("piecewise")   # absent: one MP-RBFN over the whole domain
+    net = MPRBFN(cfg) if pw is None else PiecewiseMPRBFN(cfg, PiecewiseConfig.from_dict(pw))
     net.load_state_dict(blob["state_dict"])
     meta = {k: v for k, v in blob.items() if k not in ("state_dict",)}
     return MPRBFNModel(net, Domain.from_dict(blob["domain"]), meta)

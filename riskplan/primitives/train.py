@@ -321,6 +321,72 @@ def train_model(q: np.ndarray, states: np.ndarray, shard: np.ndarray, cfg: Train
     return net, info
 
 
+def fold_solutions(q: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mirror the solutions whose goal has ``yf < 0`` onto ``yf >= 0`` (copies; see
+    :mod:`riskplan.primitives.piecewise`): (M, 8), (M, N + 1, 5)."""
+    from riskplan.primitives.domain import mirror
+
+    q, states = q.copy(), states.copy()
+    flip = q[:, 6] < 0.0
+    if flip.any():
+        mq, ms, _ = mirror(q[flip], states[flip])
+        q[flip], states[flip] = mq, ms
+    return q, states
+
+
+def train_piecewise(q: np.ndarray, states: np.ndarray, shard: np.ndarray, cfg: TrainConfig,
+                    net_cfg: NetworkConfig, pw, log: Callable[[str], None] | None = print,
+                    progress: bool = True, init=None) -> tuple:
+    """Train a :class:`riskplan.primitives.piecewise.PiecewiseMPRBFN`: fold the solutions (if
+    ``pw.fold``), split them by speed bin and train each expert with :func:`train_model` on its
+    bin (same shard split; the AdamW budget ``cfg.minutes`` is shared in proportion to the bins'
+    training sizes). With the fold on, mirror images are not added (they fold onto the originals).
+
+    Returns
+    -------
+    (network, info) with the summed split sizes, the validation losses averaged over the
+    experts (weighted by their validation sizes) and each expert's own info under ``experts``
+    """
+    from dataclasses import replace
+
+    from riskplan.primitives.piecewise import PiecewiseMPRBFN
+
+    tr, va, te = split_masks(shard, cfg)
+    keep = tr | va                       # the test shards are never touched here
+    qk, sk, shk = q[keep], states[keep], shard[keep]
+    if pw.fold:
+        qk, sk = fold_solutions(qk, sk)
+    bins = np.searchsorted(np.asarray(pw.v0_edges), qk[:, 3], side="right")
+    is_tr = tr[keep]
+    n_tr = np.bincount(bins[is_tr], minlength=pw.n_experts)
+    net = PiecewiseMPRBFN(net_cfg, pw) if init is None else init
+    infos = []
+    for i in range(pw.n_experts):
+        m = bins == i
+        if n_tr[i] == 0 or not (m & ~is_tr).any():
+            raise ValueError(f"speed bin {i} of v0_edges {pw.v0_edges} has no training or no "
+                             "validation solutions")
+        sub = replace(cfg, mirror=cfg.mirror and not pw.fold,
+                      minutes=cfg.minutes * float(n_tr[i]) / float(n_tr.sum()), seed=cfg.seed + i)
+        lg = (lambda msg, i=i: log(f"expert {i}: {msg}")) if log else None
+        ex, info = train_model(qk[m], sk[m], shk[m], sub, net_cfg, log=lg, progress=progress,
+                               init=net.experts[i] if init is not None else None)
+        net.experts[i] = ex
+        infos.append(info)
+    n_val = np.array([inf["n_val"] for inf in infos], dtype=float)
+
+    def avg(key):
+        vals = [inf.get(key) for inf in infos]
+        return None if any(v is None for v in vals) else float(np.dot(vals, n_val) / n_val.sum())
+
+    info = dict(n_train=int(sum(inf["n_train"] for inf in infos)), n_val=int(n_val.sum()),
+                n_test=int(te.sum()), train_config=asdict(cfg), warm_start=init is not None,
+                piecewise=pw.to_dict(), loss_baseline_val=avg("loss_baseline_val"),
+                loss_ridge_val=avg("loss_ridge_val"), loss_final_val=avg("loss_final_val"),
+                experts=infos)
+    return net, info
+
+
 def evaluate(net: MPRBFN, q: np.ndarray, states: np.ndarray) -> dict:
     """Held-out accuracy of the network and of the analytic primitives on (q, states).
 
@@ -347,9 +413,14 @@ def evaluate(net: MPRBFN, q: np.ndarray, states: np.ndarray) -> dict:
 
 def train_and_save(data, out, cfg: TrainConfig, net_cfg: NetworkConfig, data_path: str,
                    log: Callable[[str], None] | None = print, progress: bool = True,
-                   init: MPRBFN | None = None, init_meta: dict | None = None) -> dict:
+                   init=None, init_meta: dict | None = None, piecewise=None) -> dict:
     """Train on a loaded :class:`riskplan.primitives.dataset.Dataset`, evaluate on its test
-    shards and write the checkpoint (plus ``<out>.json`` with the metrics)."""
+    shards and write the checkpoint (plus ``<out>.json`` with the metrics).
+
+    ``piecewise``: a :class:`riskplan.primitives.piecewise.PiecewiseConfig` (fold and speed bins)
+    or None for one MP-RBFN over the whole domain; ``init``: a network of the same kind to
+    continue from.
+    """
     import json
     from pathlib import Path
 
@@ -362,8 +433,12 @@ def train_and_save(data, out, cfg: TrainConfig, net_cfg: NetworkConfig, data_pat
         init = init.float().train()
         for p in init.parameters():
             p.requires_grad_(True)
-    net, info = train_model(data.q, data.states, data.shard, cfg, net_cfg, log=log, progress=progress,
-                            init=init)
+    if piecewise is None:
+        net, info = train_model(data.q, data.states, data.shard, cfg, net_cfg, log=log, progress=progress,
+                                init=init)
+    else:
+        net, info = train_piecewise(data.q, data.states, data.shard, cfg, net_cfg, piecewise, log=log,
+                                    progress=progress, init=init)
     if init_meta is not None:
         # earlier phases of a warm-started training (their data and training records)
         prev = init_meta.get("phases", []) + [dict(dataset={k: v for k, v in init_meta["dataset"].items()
@@ -379,11 +454,12 @@ def train_and_save(data, out, cfg: TrainConfig, net_cfg: NetworkConfig, data_pat
         n = metrics["network"]["position"]
         log(f"test ({int(te.sum())} held-out solutions): position mean {n['mean']:.4f} m, "
             f"p95 {n['p95']:.4f} m, max {n['max']:.3f} m")
-    hist = info.get("adamw", {}).pop("history", None)
-    info["adamw_history"] = hist[:: max(1, len(hist) // 200)] if hist else None
+    for part in [info, *info.get("experts", [])]:
+        hist = part.get("adamw", {}).pop("history", None)
+        part["adamw_history"] = hist[:: max(1, len(hist) // 200)] if hist else None
     kept = int(data.stats["kept"])
     real_train = kept - info["n_val"] - info["n_test"]
-    mirrored = int(info["n_train"] - real_train) if cfg.mirror else 0
+    mirrored = int(info["n_train"] - real_train)        # 0 without mirror images or with the fold
     dataset = dict(path=data_path, sha256=data.sha256, kept=kept, solves=int(data.stats["solves"]),
                    shards=int(data.stats["shards"]), stats=data.stats, ocp=data.meta["ocp"],
                    base_seed=data.meta["base_seed"], shard_size=data.meta["shard_size"],

@@ -219,6 +219,8 @@ def test_import_is_lazy():
     (["--rank", "500"], "rank"),
     (["--rank", "-1"], "--rank"),
     (["--kernels", "0"], "--kernels"),
+    (["--v0-edges", "14,7"], "increasing"),
+    (["--v0-edges", "7,fast"], "--v0-edges"),
 ])
 def test_train_bad_options_are_one_line_and_exit_2(tmp_path, capsys, argv, message):
     from riskplan.cli import main
