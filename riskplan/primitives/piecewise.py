@@ -134,17 +134,24 @@ class FusedPiecewiseMPRBFN:
     def state_major(self, qe: torch.Tensor) -> torch.Tensor:
         """(B, 5) float32 -> (B, 5, N + 1) float32, states [x, y, v, delta, theta] major."""
         qf, flip = fold_queries(qe, self.pw.fold)
-        idx = expert_index(qf, self.edges)
         if len(self.experts) == 1:
             out = self.experts[0].state_major(qf)
         else:
+            # one sort by expert, contiguous slices per expert, one scatter back
+            idx = expert_index(qf, self.edges)
+            order = torch.argsort(idx, stable=True)
+            counts = torch.bincount(idx, minlength=len(self.experts)).tolist()
+            qs = qf[order]
+            parts, start = [], 0
+            for ex, n in zip(self.experts, counts, strict=True):
+                if n:
+                    parts.append(ex.state_major(qs[start:start + n]))
+                start += n
             out = torch.empty(len(qe), N_STATE, self.n1, dtype=torch.float32)
-            for i, ex in enumerate(self.experts):
-                rows = torch.nonzero(idx == i).squeeze(1)
-                if rows.numel():
-                    out[rows] = ex.state_major(qf[rows])
+            out[order] = torch.cat(parts) if len(parts) > 1 else parts[0]
         if bool(flip.any()):
-            out[flip] = out[flip] * _state_sign(out.dtype)[:, None]
+            sign = torch.where(flip[:, None], _state_sign(out.dtype), 1.0)
+            out.mul_(sign[:, :, None])
         return out
 
     def __call__(self, qe: torch.Tensor) -> torch.Tensor:
