@@ -24,13 +24,13 @@ Method (own derivation, no external code):
   ``Q = 1 - Phi`` (upper normal tail, from ``erfc``, so small tails keep relative accuracy).
 * ``a < 0`` or ``h < 0``: ``T`` is odd in ``a`` and even in ``h``.
 
-The collision-probability kernels at their default error budget take the fast path
-(:func:`edge_term` with ``fast``): the :data:`NODES_FAST` node counts, each ``exp(-x^2/2)`` an edge
-needs computed once and shared by the Owen's T rules and the normal tails, ``Q(x) = exp(-x^2/2)
-R(x)`` from a short polynomial (:mod:`riskplan.risk.mills`) instead of ``erfc``, and exp called
-straight from the C library (:mod:`riskplan.risk.libm_exp`). Together 16 % less time on the
-planning batch than the same rules with ``erfc`` and numba's exp (BENCHMARKS.md). The public
-:func:`owens_t` and the precise path are unchanged.
+The edge terms of the collision-probability kernels (:func:`edge_term`) compute each
+``exp(-x^2/2)`` an edge needs once and share it between the Owen's T rules and the normal tails,
+``Q(x) = exp(-x^2/2) R(x)`` with ``R`` a short polynomial (:mod:`riskplan.risk.mills`; more accurate
+than ``erfc`` in the tail), and call exp straight from the C library (:mod:`riskplan.risk.libm_exp`);
+``fast`` selects the :data:`NODES_FAST` node counts (default error budget) or :data:`NODES_PRECISE`.
+On the planning batch this took 16 % less time than the same rules with ``erfc`` and numba's exp
+(BENCHMARKS.md). The public :func:`owens_t` keeps the ``erfc`` tails.
 
 All functions here are scalar ``@njit`` functions meant to be inlined into the fused kernels of
 :mod:`riskplan.risk.exact`; :func:`owens_t` is a small vectorised wrapper used by the tests.
@@ -130,9 +130,9 @@ def _n_nodes(h: float, a: float, fast: bool) -> int:
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
-def _finish(p: float, a: float, s0: float, s1: float) -> float:
-    """T(p, a) from the rule sums ``s0 = sum w/y``, ``s1 = sum w g/y`` (y = 1 + a^2 x^2)."""
-    e = math.exp(-0.5 * p * p)
+def _finish(p: float, a: float, s0: float, s1: float, e: float) -> float:
+    """T(p, a) from the rule sums ``s0 = sum w/y``, ``s1 = sum w g/y`` (y = 1 + a^2 x^2) and
+    ``e = exp(-p^2/2)``."""
     if p < _H_SPLIT:
         # split form: [atan(a) - a sum w (1 - e g)/y] / (2 pi) -- the integrand is entire
         return (math.atan(a) - a * s0 + a * e * s1) / _TWO_PI
@@ -140,8 +140,9 @@ def _finish(p: float, a: float, s0: float, s1: float) -> float:
 
 
 @nb.njit(cache=True, fastmath=False)
-def owens_t_core(h: float, a: float, fast: bool) -> float:
-    """Owen's T for ``h >= 0`` and ``0 <= a <= 1`` (Gauss-Legendre, see module docstring).
+def owens_t_core(h: float, a: float, fast: bool, eh: float) -> float:
+    """Owen's T for ``h >= 0`` and ``0 <= a <= 1`` (Gauss-Legendre, see module docstring), given
+    ``eh = exp(-h^2/2)``.
 
     With nodes ``x_i = a s_i`` the integrand factors as ``exp(-h^2/2) g_i / y_i``,
     ``g_i = exp(-(h a)^2 s_i^2 / 2)``, ``y_i = 1 + a^2 s_i^2``.
@@ -157,14 +158,15 @@ def owens_t_core(h: float, a: float, fast: bool) -> float:
         x2 = _GL_X2[n, i]
         r = _GL_W[n, i] / (1.0 + aa * x2)
         s0 += r
-        s1 += r * math.exp(-c * x2)
-    return _finish(h, a, s0, s1)
+        s1 += r * libm_exp(-c * x2)
+    return _finish(h, a, s0, s1, eh)
 
 
 @nb.njit(cache=True, fastmath=False)
-def owens_t_core_pair(q: float, p1: float, p2: float, fast: bool) -> tuple[float, float]:
-    """``(T(p1, q/p1), T(p2, q/p2))`` for ``p1, p2 >= q >= 0``, sharing the factors
-    ``g_i = exp(-q^2 s_i^2 / 2)`` (same ``q = p a`` at both ends); the larger node count is used.
+def owens_t_core_pair(q: float, p1: float, p2: float, fast: bool, e1: float, e2: float) -> tuple[float, float]:
+    """``(T(p1, q/p1), T(p2, q/p2))`` for ``p1, p2 >= q >= 0``, given ``e1, e2 = exp(-p1^2/2),
+    exp(-p2^2/2)``, sharing the factors ``g_i = exp(-q^2 s_i^2 / 2)`` (same ``q = p a`` at both
+    ends); the larger node count is used.
     """
     if q <= 0.0:
         return 0.0, 0.0
@@ -191,7 +193,7 @@ def owens_t_core_pair(q: float, p1: float, p2: float, fast: bool) -> tuple[float
     for i in range(n):
         x2 = _GL_X2[n, i]
         w = _GL_W[n, i]
-        g = math.exp(-c * x2)
+        g = libm_exp(-c * x2)
         y1 = 1.0 + aa1 * x2
         y2 = 1.0 + aa2 * x2
         wi = w / (y1 * y2)              # one division for both ends
@@ -201,14 +203,15 @@ def owens_t_core_pair(q: float, p1: float, p2: float, fast: bool) -> tuple[float
         s11 += r1 * g
         s02 += r2
         s12 += r2 * g
-    t1 = _finish(p1, a1, s01, s11) if on1 else 0.0
-    t2 = _finish(p2, a2, s02, s12) if on2 else 0.0
+    t1 = _finish(p1, a1, s01, s11, e1) if on1 else 0.0
+    t2 = _finish(p2, a2, s02, s12, e2) if on2 else 0.0
     return t1, t2
 
 
 @nb.njit(cache=True, fastmath=False)
-def owens_t_core_diff(h: float, a1: float, a2: float, fast: bool) -> float:
-    """``T(h, a2) - T(h, a1)`` for ``0 <= a1 <= a2 <= 1`` as one quadrature over ``[a1, a2]``.
+def owens_t_core_diff(h: float, a1: float, a2: float, fast: bool, eh: float) -> float:
+    """``T(h, a2) - T(h, a1)`` for ``0 <= a1 <= a2 <= 1`` as one quadrature over ``[a1, a2]``,
+    given ``eh = exp(-h^2/2)``.
 
     Uses the node count of ``T(h, a2)``: the Bernstein-ellipse error bound of a sub-interval is
     never larger than that of ``[0, a2]`` (same singularities, nested ellipses).
@@ -225,12 +228,11 @@ def owens_t_core_diff(h: float, a1: float, a2: float, fast: bool) -> float:
         xx = x * x
         r = _GL_W[n, i] / (1.0 + xx)
         s0 += r
-        s1 += r * math.exp(-lam * xx)
-    e = math.exp(-lam)
+        s1 += r * libm_exp(-lam * xx)
     if h < _H_SPLIT:
         # atan(a2) - atan(a1) = atan((a2 - a1) / (1 + a1 a2)) for a1, a2 >= 0
-        return (math.atan(ln / (1.0 + a1 * a2)) - ln * s0 + ln * e * s1) / _TWO_PI
-    return ln * e * s1 / _TWO_PI
+        return (math.atan(ln / (1.0 + a1 * a2)) - ln * s0 + ln * eh * s1) / _TWO_PI
+    return ln * eh * s1 / _TWO_PI
 
 
 @nb.njit(cache=True, fastmath=False)
@@ -242,186 +244,51 @@ def owens_t_scalar(h: float, a: float) -> float:
         a = -a
         sign = -1.0
     if a <= 1.0:
-        return sign * owens_t_core(h, a, False)
+        return sign * owens_t_core(h, a, False, math.exp(-0.5 * h * h))
     if math.isinf(a):
         return sign * 0.5 * q_tail(h)
     ah = a * h
     qh = q_tail(h)
     qah = q_tail(ah)
-    return sign * (0.5 * qh + 0.5 * qah - qh * qah - owens_t_core(ah, 1.0 / a, False))
+    return sign * (0.5 * qh + 0.5 * qah - qh * qah - owens_t_core(ah, 1.0 / a, False, math.exp(-0.5 * ah * ah)))
+
+
+# --- the edge terms of the collision-probability kernels ---------------------------------------
+# Every exp(-x^2/2) an edge needs is computed once and shared between the Owen's T rules (their
+# factor exp(-p^2/2)) and the normal tails Q(x) = exp(-x^2/2) R(x) (:func:`riskplan.risk.mills.q_tail_e`,
+# a short polynomial, more accurate than erfc in the tail); exp is called straight from the C
+# library (:mod:`riskplan.risk.libm_exp`). ``fast`` only selects the node-count table.
 
 
 @nb.njit(cache=True, fastmath=False)
-def edge_f(h: float, t: float, fast: bool) -> float:
-    """``T(h, t / h)`` for ``h >= 0``, ``t >= 0`` (limit ``1/4`` for ``h -> 0``, ``t > 0``)."""
+def edge_f(h: float, t: float, fast: bool, eh: float, et: float) -> float:
+    """``T(h, t / h)`` for ``h >= 0``, ``t >= 0`` (limit ``1/4`` for ``h -> 0``, ``t > 0``), given
+    ``eh, et = exp(-h^2/2), exp(-t^2/2)`` (``et`` is only read when ``t > h``)."""
     if t <= h:
         if t <= 0.0:
             return 0.0
-        return owens_t_core(h, t / h, fast)
-    qh = q_tail(h)
-    qt = q_tail(t)
-    return 0.5 * qh + 0.5 * qt - qh * qt - owens_t_core(t, h / t, fast)
-
-
-@nb.njit(cache=True, fastmath=False)
-def _edge_same_sign(h: float, t1: float, t2: float, fast: bool) -> float:
-    """``T(h, t2/h) - T(h, t1/h)`` for ``0 <= t1 <= t2``; cancellation-free when ``t1 > h``."""
-    if t1 > h:
-        # both ends use the a > 1 identity; the Q(h)/2 terms cancel analytically
-        q1 = q_tail(t1)
-        q2 = q_tail(t2)
-        c1, c2 = owens_t_core_pair(h, t1, t2, fast)
-        return (0.5 - q_tail(h)) * (q2 - q1) - c2 + c1
-    if t2 <= h:
-        return owens_t_core_diff(h, t1 / h, t2 / h, fast)
-    return edge_f(h, t2, fast) - edge_f(h, t1, fast)
-
-
-# --- fast rules with shared exponentials ------------------------------------------------------
-# The kernels' default path: NODES_FAST node counts, and every exp(-x^2/2) an edge needs is
-# computed once and shared between the Owen's T rule (its factor exp(-p^2/2)) and the normal tail
-# Q(x) = exp(-x^2/2) R(x) (:func:`riskplan.risk.mills.q_tail_e`, a short polynomial instead of erfc);
-# exp is called straight from the C library (:mod:`riskplan.risk.libm_exp`).
-
-
-@nb.njit(cache=True, fastmath=False, inline="always")
-def _finish_e(p: float, a: float, s0: float, s1: float, e: float) -> float:
-    """:func:`_finish` with ``e = exp(-p^2/2)`` given."""
-    if p < _H_SPLIT:
-        return (math.atan(a) - a * s0 + a * e * s1) / _TWO_PI
-    return a * e * s1 / _TWO_PI
-
-
-@nb.njit(cache=True, fastmath=False)
-def _core_e(h: float, a: float, eh: float) -> float:
-    """:func:`owens_t_core` (fast rules) with ``eh = exp(-h^2/2)`` given."""
-    if h >= H_CUT or a <= 0.0:
-        return 0.0
-    n = _n_nodes(h, a, True)
-    aa = a * a
-    c = 0.5 * (h * a) * (h * a)
-    s0 = 0.0
-    s1 = 0.0
-    for i in range(n):
-        x2 = _GL_X2[n, i]
-        r = _GL_W[n, i] / (1.0 + aa * x2)
-        s0 += r
-        s1 += r * libm_exp(-c * x2)
-    return _finish_e(h, a, s0, s1, eh)
-
-
-@nb.njit(cache=True, fastmath=False)
-def _core_pair_e(q: float, p1: float, p2: float, e1: float, e2: float) -> tuple[float, float]:
-    """:func:`owens_t_core_pair` (fast rules) with ``e1, e2 = exp(-p1^2/2), exp(-p2^2/2)`` given."""
-    if q <= 0.0:
-        return 0.0, 0.0
-    on1 = p1 < H_CUT
-    on2 = p2 < H_CUT
-    if not (on1 or on2):
-        return 0.0, 0.0
-    a1 = q / p1
-    a2 = q / p2
-    n = 0
-    if on1:
-        n = _n_nodes(p1, a1, True)
-    if on2:
-        n2 = _n_nodes(p2, a2, True)
-        if n2 > n:
-            n = n2
-    c = 0.5 * q * q
-    aa1 = a1 * a1
-    aa2 = a2 * a2
-    s01 = 0.0
-    s11 = 0.0
-    s02 = 0.0
-    s12 = 0.0
-    for i in range(n):
-        x2 = _GL_X2[n, i]
-        w = _GL_W[n, i]
-        g = libm_exp(-c * x2)
-        y1 = 1.0 + aa1 * x2
-        y2 = 1.0 + aa2 * x2
-        wi = w / (y1 * y2)
-        r1 = wi * y2
-        r2 = wi * y1
-        s01 += r1
-        s11 += r1 * g
-        s02 += r2
-        s12 += r2 * g
-    t1 = _finish_e(p1, a1, s01, s11, e1) if on1 else 0.0
-    t2 = _finish_e(p2, a2, s02, s12, e2) if on2 else 0.0
-    return t1, t2
-
-
-@nb.njit(cache=True, fastmath=False)
-def _core_diff_e(h: float, a1: float, a2: float, eh: float) -> float:
-    """:func:`owens_t_core_diff` (fast rules) with ``eh = exp(-h^2/2)`` given."""
-    if h >= H_CUT or a2 <= a1:
-        return 0.0
-    n = _n_nodes(h, a2, True)
-    lam = 0.5 * h * h
-    ln = a2 - a1
-    s0 = 0.0
-    s1 = 0.0
-    for i in range(n):
-        x = a1 + ln * _GL_X1[n, i]
-        xx = x * x
-        r = _GL_W[n, i] / (1.0 + xx)
-        s0 += r
-        s1 += r * libm_exp(-lam * xx)
-    if h < _H_SPLIT:
-        return (math.atan(ln / (1.0 + a1 * a2)) - ln * s0 + ln * eh * s1) / _TWO_PI
-    return ln * eh * s1 / _TWO_PI
-
-
-@nb.njit(cache=True, fastmath=False)
-def _edge_f_e(h: float, t: float, eh: float, et: float) -> float:
-    """:func:`edge_f` (fast rules) with ``eh, et = exp(-h^2/2), exp(-t^2/2)`` given (``et`` is
-    only read when ``t > h``)."""
-    if t <= h:
-        if t <= 0.0:
-            return 0.0
-        return _core_e(h, t / h, eh)
+        return owens_t_core(h, t / h, fast, eh)
     qh = q_tail_e(h, eh)
     qt = q_tail_e(t, et)
-    return 0.5 * qh + 0.5 * qt - qh * qt - _core_e(t, h / t, et)
+    return 0.5 * qh + 0.5 * qt - qh * qt - owens_t_core(t, h / t, fast, et)
 
 
 @nb.njit(cache=True, fastmath=False)
-def _edge_same_sign_e(h: float, t1: float, t2: float, eh: float) -> float:
-    """:func:`_edge_same_sign` (fast rules, shared exponentials), ``eh = exp(-h^2/2)``."""
+def _edge_same_sign(h: float, t1: float, t2: float, fast: bool, eh: float) -> float:
+    """``T(h, t2/h) - T(h, t1/h)`` for ``0 <= t1 <= t2``, ``eh = exp(-h^2/2)``; cancellation-free
+    when ``t1 > h``."""
     if t2 <= h:
-        return _core_diff_e(h, t1 / h, t2 / h, eh)
+        return owens_t_core_diff(h, t1 / h, t2 / h, fast, eh)
     e2 = libm_exp(-0.5 * t2 * t2)
     if t1 > h:
+        # both ends use the a > 1 identity; the Q(h)/2 terms cancel analytically
         e1 = libm_exp(-0.5 * t1 * t1)
         q1 = q_tail_e(t1, e1)
         q2 = q_tail_e(t2, e2)
-        c1, c2 = _core_pair_e(h, t1, t2, e1, e2)
+        c1, c2 = owens_t_core_pair(h, t1, t2, fast, e1, e2)
         return (0.5 - q_tail_e(h, eh)) * (q2 - q1) - c2 + c1
-    if t1 <= 0.0:
-        return _edge_f_e(h, t2, eh, e2)
-    return _edge_f_e(h, t2, eh, e2) - _core_e(h, t1 / h, eh)
-
-
-@nb.njit(cache=True, fastmath=False)
-def _edge_term_fast(h: float, ta: float, tb: float) -> float:
-    """:func:`edge_term` after the cut, fast rules with shared exponentials."""
-    eh = libm_exp(-0.5 * h * h)
-    if ta >= 0.0:
-        return _edge_same_sign_e(h, ta, tb, eh)
-    if tb <= 0.0:
-        return _edge_same_sign_e(h, -tb, -ta, eh)
-    # exp(-t^2/2) only for ends beyond the foot point (t > h): the others do not use it
-    eb = libm_exp(-0.5 * tb * tb) if tb > h else 0.0
-    ea = libm_exp(-0.5 * ta * ta) if -ta > h else 0.0
-    if tb > h and -ta > h:
-        qh = q_tail_e(h, eh)
-        qa = q_tail_e(-ta, ea)
-        qb = q_tail_e(tb, eb)
-        ca, cb = _core_pair_e(h, -ta, tb, ea, eb)
-        return qh + 0.5 * (qa + qb) - qh * (qa + qb) - ca - cb
-    return _edge_f_e(h, tb, eh, eb) + _edge_f_e(h, -ta, eh, ea)
+    f1 = owens_t_core(h, t1 / h, fast, eh) if t1 > 0.0 else 0.0
+    return edge_f(h, t2, fast, eh, e2) - f1
 
 
 @nb.njit(cache=True, fastmath=False)
@@ -441,19 +308,21 @@ def edge_term(h: float, ta: float, tb: float, fast: bool, d2_cut: float) -> floa
     tmin = ta if ta > 0.0 else (-tb if tb < 0.0 else 0.0)
     if h * h + tmin * tmin >= d2_cut:
         return 0.0
-    if fast:
-        return _edge_term_fast(h, ta, tb)
+    eh = libm_exp(-0.5 * h * h)
     if ta >= 0.0:
-        return _edge_same_sign(h, ta, tb, fast)
+        return _edge_same_sign(h, ta, tb, fast, eh)
     if tb <= 0.0:
-        return _edge_same_sign(h, -tb, -ta, fast)
+        return _edge_same_sign(h, -tb, -ta, fast, eh)
+    # exp(-t^2/2) only for ends beyond the foot point (t > h): the others do not use it
+    eb = libm_exp(-0.5 * tb * tb) if tb > h else 0.0
+    ea = libm_exp(-0.5 * ta * ta) if -ta > h else 0.0
     if tb > h and -ta > h:
-        qh = q_tail(h)
-        qa = q_tail(-ta)
-        qb = q_tail(tb)
-        ca, cb = owens_t_core_pair(h, -ta, tb, fast)
+        qh = q_tail_e(h, eh)
+        qa = q_tail_e(-ta, ea)
+        qb = q_tail_e(tb, eb)
+        ca, cb = owens_t_core_pair(h, -ta, tb, fast, ea, eb)
         return qh + 0.5 * (qa + qb) - qh * (qa + qb) - ca - cb
-    return edge_f(h, tb, fast) + edge_f(h, -ta, fast)
+    return edge_f(h, tb, fast, eh, eb) + edge_f(h, -ta, fast, eh, ea)
 
 
 @nb.njit(cache=True, fastmath=False)

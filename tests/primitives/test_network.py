@@ -202,7 +202,9 @@ def test_shipped_model_loads_if_present():
     q = np.array([[0, 0, 0, 10.0, 0.0, 30.0, 1.0, 0.05]])
     st = m.predict(q)
     assert st.shape == (1, 31, 5)
-    assert m.meta["dataset"]["effective_count"] > 0
+    # the floor: >= 1,000,000 converged OCP solutions (mirror copies count half)
+    assert m.meta["dataset"]["effective_count"] >= 1_000_000
+    assert m.meta["metrics"]["network"]["n"] > 10_000
 
 
 def test_import_is_lazy():
