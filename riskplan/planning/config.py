@@ -98,6 +98,9 @@ class HybridConfig:
     boundary_min_contact : when none keeps clear, candidates whose first contact is at least this
         many steps ahead are used (latest contact first; the planner replans long before it),
         else the braking fallback
+    goal_timing : re-aim the reference velocity every cycle at the middle of the goal's time
+        interval (same caps; :mod:`riskplan.planning.timing`; beyond the paper, whose reference
+        velocity comes from the global planner once)
     """
 
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
@@ -111,3 +114,4 @@ class HybridConfig:
     check_road_boundary: bool = True
     boundary_checks: int = 60
     boundary_min_contact: int = 10
+    goal_timing: bool = False

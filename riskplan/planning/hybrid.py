@@ -19,6 +19,7 @@ from riskplan.planning.refine import build_refiner, controls_from_states
 from riskplan.planning.registry import register
 from riskplan.planning.risk_eval import footprint_centers, pose_risk, trajectory_risk
 from riskplan.planning.sampling import sample_goals
+from riskplan.planning.timing import GoalTiming, timed_road
 from riskplan.types import Observation, PlanResult, Trajectory
 from riskplan.vehicle.params import BMW_320I, VehicleParams
 
@@ -51,12 +52,14 @@ class HybridPlanner:
         torch.set_num_threads(config.torch_threads)  # one planner per process: no thread contention
         self.refiner = refiner
         self._boundary = None  # the scenario's road boundary, set by reset()
+        self._timing = None    # the goal's timing (config.goal_timing), set by reset()
         if self.refiner is None and config.use_refinement:
             self.refiner = build_refiner(config.refine_backend, config.refine, params)
 
     def reset(self, scenario) -> None:
         self._road = scenario.road
         self._boundary = getattr(scenario, "boundary", None) if self.config.check_road_boundary else None
+        self._timing = GoalTiming.from_scenario(scenario) if self.config.goal_timing else None
 
     def _first_contact(self, states: np.ndarray) -> int:
         """First step at which the ego box along ``states`` (T, 5) (rear axle) touches the map's
@@ -74,7 +77,7 @@ class HybridPlanner:
         cfg, sc = self.config, self.config.sampling
         p = self.params
         ego = np.asarray(obs.ego, dtype=float)
-        road = obs.road
+        road = timed_road(obs.road, self._timing, ego[:2], obs.time_step * obs.dt)
         timings: dict[str, float] = {}
         counts: dict[str, int] = {}
         t0 = time.perf_counter()
@@ -184,5 +187,10 @@ def _rbfn_only():
     return HybridPlanner(HybridConfig(use_refinement=False))
 
 
+def _hybrid_timed():
+    return HybridPlanner(HybridConfig(goal_timing=True), name="hybrid-timed")
+
+
 register("hybrid", _hybrid)
 register("rbfn-only", _rbfn_only)
+register("hybrid-timed", _hybrid_timed)

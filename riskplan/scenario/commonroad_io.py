@@ -457,10 +457,10 @@ def _road(cr_scenario, pp, goal: Goal, params: VehicleParams, cfg: RoadConfig, p
         v_base = float(pp.initial_state.velocity) if pp.initial_state.velocity > 1.0 else cfg.v_default
     if goal.velocity is not None:
         v_base = float(np.clip(v_base, goal.velocity[0], goal.velocity[1]))
-    v_ref = np.minimum(v_base, limit)
-    v_ref = np.minimum(v_ref, np.sqrt(cfg.a_lat_ref / np.maximum(np.abs(kappa), 1e-6)))
-    v_ref = np.clip(v_ref, 0.0, params.v_max)
-    return RoadModel(s, xy, theta, kappa, d_left, d_right, v_ref, s_goal)
+    v_cap = np.minimum(limit, np.sqrt(cfg.a_lat_ref / np.maximum(np.abs(kappa), 1e-6)))
+    v_cap = np.clip(v_cap, 0.0, params.v_max)
+    v_ref = np.minimum(v_base, v_cap)
+    return RoadModel(s, xy, theta, kappa, d_left, d_right, v_ref, s_goal, v_cap)
 
 
 def draw_map(ax, scenario: Scenario, time_step: int) -> None:

@@ -39,6 +39,8 @@ class RoadModel:
     d_right : (N,) distance to the closest road boundary on the right [m] (>= 0)
     v_ref : (N,) reference velocity [m/s]
     s_goal : arc length of the goal (end of the route's goal region, or path end) [m]
+    v_cap : (N,) the caps of the reference velocity alone (speed limits, curvature, vehicle)
+        [m/s], without the scenario-wide base speed; None: ``v_ref``
     """
 
     s: np.ndarray
@@ -49,8 +51,11 @@ class RoadModel:
     d_right: np.ndarray
     v_ref: np.ndarray
     s_goal: float
+    v_cap: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.v_cap is None:
+            object.__setattr__(self, "v_cap", self.v_ref)
         object.__setattr__(self, "_tree", cKDTree(self.xy))
         object.__setattr__(self, "_cos", np.cos(self.theta))
         object.__setattr__(self, "_sin", np.sin(self.theta))
@@ -126,6 +131,10 @@ class RoadModel:
     def velocity_at(self, s: np.ndarray) -> np.ndarray:
         """Reference velocity (...) [m/s] at arc length ``s``."""
         return np.interp(s, self.s, self.v_ref)
+
+    def velocity_cap_at(self, s: np.ndarray) -> np.ndarray:
+        """Cap of the reference velocity (...) [m/s] at arc length ``s`` (see ``v_cap``)."""
+        return np.interp(s, self.s, self.v_cap)
 
 
 def lateral_clearance(xy: np.ndarray, theta: np.ndarray, drivable, max_dist: float = 30.0
