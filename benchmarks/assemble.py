@@ -18,6 +18,7 @@ ORDER = [
     ("closed_loop.md", "Closed loop on quick-50 and dev-600"),
     ("risk.md", "Collision probability"),
     ("primitives.md", "MP-RBFN: data set, accuracy, inference"),
+    ("mprbfn_ablation.md", "MP-RBFN layout ablation (ridge only)"),
     ("bench.md", "Benchmark runner, Frenetix baseline and report"),
 ]
 
