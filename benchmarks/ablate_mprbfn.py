@@ -38,7 +38,10 @@ def main() -> None:
     from riskplan.primitives.piecewise import PiecewiseConfig
     from riskplan.primitives.train import TrainConfig, evaluate, split_masks, train_model, train_piecewise
 
-    data = load_dataset(args.data, max_shards=args.max_shards)
+    try:
+        data = load_dataset(args.data, max_shards=args.max_shards)
+    except FileNotFoundError as exc:
+        raise SystemExit(f"ablate_mprbfn: {exc}") from None
     cfg = TrainConfig(minutes=0.0, epochs=0)
     net_cfg = NetworkConfig(n_kernels=args.kernels, rank=args.rank)
     _, _, te = split_masks(data.shard, cfg)

@@ -27,7 +27,10 @@ def main() -> None:
     from riskplan.primitives.model import error_summary, load_model
     from riskplan.primitives.train import TrainConfig, split_masks
 
-    data = load_dataset(args.data)
+    try:
+        data = load_dataset(args.data)
+    except FileNotFoundError as exc:
+        raise SystemExit(f"compare_models: {exc}") from None
     _, _, te = split_masks(data.shard, TrainConfig())
     q, st = data.q[te], data.states[te]
     print(f"{int(te.sum())} test trajectories from {len(set(data.shard[te].tolist()))} held-out shards of "
@@ -36,7 +39,10 @@ def main() -> None:
           "v mean [m/s] | delta mean [rad] |")
     print("|---|---|---:|---:|---:|---:|---:|---:|")
     for path in args.models:
-        m = load_model(path)
+        try:
+            m = load_model(path)
+        except (FileNotFoundError, ValueError) as exc:
+            raise SystemExit(f"compare_models: {exc}") from None
         shards = m.meta.get("dataset", {}).get("shards")
         if shards is not None and shards > data.stats["shards"]:
             print(f"(warning: {path} was trained on {shards} shards, more than this data set has)")

@@ -25,10 +25,9 @@ from torch import nn
 
 from riskplan.primitives.network import MPRBFN, N_STATE, FusedMPRBFN, NetworkConfig
 
-#: Start-frame query columns [v0, delta0, xf, yf, thetaf] and state columns [x, y, v, delta, theta]
-#: that the mirror negates.
-_Q_MIRROR = (1, 3, 4)
-_S_MIRROR = (1, 3, 4)
+#: Columns the mirror negates, the same in both layouts: start-frame queries [v0, delta0, xf, yf,
+#: thetaf] (delta0, yf, thetaf) and states [x, y, v, delta, theta] (y, delta, theta).
+_MIRRORED = (1, 3, 4)
 
 
 @dataclass(frozen=True)
@@ -66,19 +65,52 @@ class PiecewiseConfig:
         return cls(fold=bool(d["fold"]), v0_edges=tuple(d["v0_edges"]))
 
 
+def _mirror_sign(dtype: torch.dtype) -> torch.Tensor:
+    """(5,) +-1: the sign of each query / state column under the mirror."""
+    s = torch.ones(N_STATE, dtype=dtype)
+    s[list(_MIRRORED)] = -1.0
+    return s
+
+
 def fold_queries(qe: torch.Tensor, fold: bool) -> tuple[torch.Tensor, torch.Tensor]:
     """(B, 5) start-frame queries -> (folded queries (B, 5), flip mask (B,) bool)."""
     flip = qe[:, 3] < 0.0 if fold else torch.zeros(len(qe), dtype=torch.bool, device=qe.device)
     if not bool(flip.any()):
         return qe, flip
-    sign = torch.ones(N_STATE, dtype=qe.dtype, device=qe.device)
-    sign[list(_Q_MIRROR)] = -1.0
-    return torch.where(flip[:, None], qe * sign, qe), flip
+    return torch.where(flip[:, None], qe * _mirror_sign(qe.dtype), qe), flip
 
 
 def expert_index(qf: torch.Tensor, edges: torch.Tensor) -> torch.Tensor:
     """(B,) expert of each (folded) query from its ``v0``."""
     return torch.bucketize(qf[:, 0].contiguous(), edges.to(qf.dtype), right=True)
+
+
+def _routed(qf: torch.Tensor, edges: torch.Tensor, experts, out: torch.Tensor) -> torch.Tensor:
+    """Each query's expert output: one sort by expert, one contiguous slice per expert, one scatter
+    into ``out`` (B, ...). With one expert its output is returned as it is."""
+    if len(experts) == 1:
+        return experts[0](qf)
+    idx = expert_index(qf, edges)
+    order = torch.argsort(idx, stable=True)
+    counts = torch.bincount(idx, minlength=len(experts)).tolist()
+    qs = qf[order]
+    parts, start = [], 0
+    for ex, n in zip(experts, counts, strict=True):
+        if n:
+            parts.append(ex(qs[start:start + n]))
+        start += n
+    out[order] = torch.cat(parts) if len(parts) > 1 else parts[0]
+    return out
+
+
+def _unfold(out: torch.Tensor, flip: torch.Tensor, state_axis: int) -> torch.Tensor:
+    """Mirror the predictions of folded queries back, in place (states along ``state_axis``)."""
+    if bool(flip.any()):
+        sign = torch.where(flip[:, None], _mirror_sign(out.dtype), 1.0)
+        shape = [len(out)] + [1] * (out.dim() - 1)
+        shape[state_axis] = N_STATE
+        out.mul_(sign.view(shape))
+    return out
 
 
 class PiecewiseMPRBFN(nn.Module):
@@ -104,21 +136,8 @@ class PiecewiseMPRBFN(nn.Module):
     def forward(self, qe: torch.Tensor) -> torch.Tensor:
         """(B, 5) [v0, delta0, xf, yf, thetaf] -> (B, N + 1, 5) [x, y, v, delta, theta]."""
         qf, flip = fold_queries(qe, self.pw.fold)
-        idx = expert_index(qf, self.v0_edges)
         out = qe.new_empty(len(qe), self.cfg.n_steps + 1, N_STATE)
-        for i, ex in enumerate(self.experts):
-            rows = torch.nonzero(idx == i).squeeze(1)
-            if rows.numel():
-                out[rows] = ex(qf[rows])
-        if bool(flip.any()):
-            out[flip] = out[flip] * _state_sign(out.dtype)
-        return out
-
-
-def _state_sign(dtype: torch.dtype) -> torch.Tensor:
-    s = torch.ones(N_STATE, dtype=dtype)
-    s[list(_S_MIRROR)] = -1.0
-    return s
+        return _unfold(_routed(qf, self.v0_edges, self.experts, out), flip, state_axis=2)
 
 
 class FusedPiecewiseMPRBFN:
@@ -128,31 +147,15 @@ class FusedPiecewiseMPRBFN:
         self.cfg = net.cfg
         self.pw = net.pw
         self.experts = [FusedMPRBFN(ex) for ex in net.experts]
+        self._state_major = [ex.state_major for ex in self.experts]
         self.edges = net.v0_edges.float().clone()
         self.n1 = net.cfg.n_steps + 1
 
     def state_major(self, qe: torch.Tensor) -> torch.Tensor:
         """(B, 5) float32 -> (B, 5, N + 1) float32, states [x, y, v, delta, theta] major."""
         qf, flip = fold_queries(qe, self.pw.fold)
-        if len(self.experts) == 1:
-            out = self.experts[0].state_major(qf)
-        else:
-            # one sort by expert, contiguous slices per expert, one scatter back
-            idx = expert_index(qf, self.edges)
-            order = torch.argsort(idx, stable=True)
-            counts = torch.bincount(idx, minlength=len(self.experts)).tolist()
-            qs = qf[order]
-            parts, start = [], 0
-            for ex, n in zip(self.experts, counts, strict=True):
-                if n:
-                    parts.append(ex.state_major(qs[start:start + n]))
-                start += n
-            out = torch.empty(len(qe), N_STATE, self.n1, dtype=torch.float32)
-            out[order] = torch.cat(parts) if len(parts) > 1 else parts[0]
-        if bool(flip.any()):
-            sign = torch.where(flip[:, None], _state_sign(out.dtype), 1.0)
-            out.mul_(sign[:, :, None])
-        return out
+        out = torch.empty(len(qe), N_STATE, self.n1, dtype=torch.float32)
+        return _unfold(_routed(qf, self.edges, self._state_major, out), flip, state_axis=1)
 
     def __call__(self, qe: torch.Tensor) -> torch.Tensor:
         """(B, 5) float32 -> (B, N + 1, 5) float32."""

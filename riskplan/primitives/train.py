@@ -349,17 +349,17 @@ def train_piecewise(q: np.ndarray, states: np.ndarray, shard: np.ndarray, cfg: T
     """
     from dataclasses import replace
 
-    from riskplan.primitives.piecewise import PiecewiseMPRBFN
+    from riskplan.primitives.piecewise import PiecewiseMPRBFN, expert_index
 
     tr, va, te = split_masks(shard, cfg)
     keep = tr | va                       # the test shards are never touched here
     qk, sk, shk = q[keep], states[keep], shard[keep]
     if pw.fold:
         qk, sk = fold_solutions(qk, sk)
-    bins = np.searchsorted(np.asarray(pw.v0_edges), qk[:, 3], side="right")
+    net = PiecewiseMPRBFN(net_cfg, pw) if init is None else init
+    bins = expert_index(torch.from_numpy(qk[:, 3:]), net.v0_edges).numpy()   # the network's own routing
     is_tr = tr[keep]
     n_tr = np.bincount(bins[is_tr], minlength=pw.n_experts)
-    net = PiecewiseMPRBFN(net_cfg, pw) if init is None else init
     infos = []
     for i in range(pw.n_experts):
         m = bins == i
