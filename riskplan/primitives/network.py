@@ -240,18 +240,28 @@ class FusedMPRBFN:
         self.cfg = net.cfg
         self.n1 = n1
 
-    def state_major(self, qe: torch.Tensor) -> torch.Tensor:
-        """(B, 5) float32 -> (B, 5, N + 1) float32, states [x, y, v, delta, theta] major."""
+    def residual_into(self, qe: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+        """Network part of (B, 5) float32 queries written into ``out`` (B, 5 (N + 1)) float32,
+        state-major, in physical units (no baseline); returns ``out``."""
         r = torch.addmm(self.a, qe, self.A)
         r.square_().neg_().clamp_(min=-EXP_FLOOR).exp_()
         if self.U is not None:
             r = r @ self.U
-        out = torch.addmm(self.b, r, self.W).view(-1, N_STATE, self.n1)
+        return torch.addmm(self.b, r, self.W, out=out)
+
+    def add_baseline(self, qe: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+        """Add the Hermite baseline of ``qe`` (B, 5) to ``out`` (B, 5, N + 1) in place."""
         comps = baseline_components(qe, self.bv, self.bl, self.cfg.wheelbase, self.cfg.delta_max,
                                     self.cfg.v_max)
         for i, c in enumerate(comps):
             out[:, i].add_(c)
         return out
+
+    def state_major(self, qe: torch.Tensor) -> torch.Tensor:
+        """(B, 5) float32 -> (B, 5, N + 1) float32, states [x, y, v, delta, theta] major."""
+        out = torch.empty(len(qe), N_STATE * self.n1, dtype=torch.float32)
+        self.residual_into(qe, out)
+        return self.add_baseline(qe, out.view(-1, N_STATE, self.n1))
 
     def __call__(self, qe: torch.Tensor) -> torch.Tensor:
         """(B, 5) float32 -> (B, N + 1, 5) float32 (a transposed view of :meth:`state_major`)."""

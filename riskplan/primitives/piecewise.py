@@ -85,21 +85,27 @@ def expert_index(qf: torch.Tensor, edges: torch.Tensor) -> torch.Tensor:
     return torch.bucketize(qf[:, 0].contiguous(), edges.to(qf.dtype), right=True)
 
 
-def _routed(qf: torch.Tensor, edges: torch.Tensor, experts, out: torch.Tensor) -> torch.Tensor:
-    """Each query's expert output: one sort by expert, one contiguous slice per expert, one scatter
-    into ``out`` (B, ...). With one expert its output is returned as it is."""
-    if len(experts) == 1:
-        return experts[0](qf)
+def _routed(qf: torch.Tensor, edges: torch.Tensor, n_experts: int, run, buf: torch.Tensor) -> torch.Tensor:
+    """Run each expert on its queries and return the results in query order.
+
+    The queries are sorted by expert once; ``run(i, q, o)`` writes expert ``i``'s result for the
+    contiguous slice ``q`` of sorted queries into the matching slice ``o`` of ``buf`` (B, ...), and
+    one scatter puts the rows back in query order. With one expert nothing is sorted.
+    """
+    if n_experts == 1:
+        run(0, qf, buf)
+        return buf
     idx = expert_index(qf, edges)
     order = torch.argsort(idx, stable=True)
-    counts = torch.bincount(idx, minlength=len(experts)).tolist()
+    counts = torch.bincount(idx, minlength=n_experts).tolist()
     qs = qf[order]
-    parts, start = [], 0
-    for ex, n in zip(experts, counts, strict=True):
+    start = 0
+    for i, n in enumerate(counts):
         if n:
-            parts.append(ex(qs[start:start + n]))
+            run(i, qs[start:start + n], buf[start:start + n])
         start += n
-    out[order] = torch.cat(parts) if len(parts) > 1 else parts[0]
+    out = torch.empty_like(buf)
+    out[order] = buf
     return out
 
 
@@ -136,26 +142,43 @@ class PiecewiseMPRBFN(nn.Module):
     def forward(self, qe: torch.Tensor) -> torch.Tensor:
         """(B, 5) [v0, delta0, xf, yf, thetaf] -> (B, N + 1, 5) [x, y, v, delta, theta]."""
         qf, flip = fold_queries(qe, self.pw.fold)
-        out = qe.new_empty(len(qe), self.cfg.n_steps + 1, N_STATE)
-        return _unfold(_routed(qf, self.v0_edges, self.experts, out), flip, state_axis=2)
+        buf = qe.new_empty(len(qe), self.cfg.n_steps + 1, N_STATE)
+
+        def run(i, q, o):
+            o.copy_(self.experts[i](q))
+
+        return _unfold(_routed(qf, self.v0_edges, len(self.experts), run, buf), flip, state_axis=2)
 
 
 class FusedPiecewiseMPRBFN:
-    """Inference-only form of :class:`PiecewiseMPRBFN` (a :class:`FusedMPRBFN` per expert)."""
+    """Inference-only form of :class:`PiecewiseMPRBFN` (a :class:`FusedMPRBFN` per expert).
+
+    The experts write their network parts straight into one buffer (no concatenation), and the
+    Hermite baseline, which all experts share (same configuration), is added once for the whole
+    batch, so a query costs about the same whatever the number of experts.
+    """
 
     def __init__(self, net: PiecewiseMPRBFN) -> None:
         self.cfg = net.cfg
         self.pw = net.pw
         self.experts = [FusedMPRBFN(ex) for ex in net.experts]
-        self._state_major = [ex.state_major for ex in self.experts]
+        ref = self.experts[0]
+        if not all(torch.equal(ex.bv, ref.bv) and torch.equal(ex.bl, ref.bl) for ex in self.experts):
+            raise ValueError("the experts of a piecewise MP-RBFN must share one baseline basis")
         self.edges = net.v0_edges.float().clone()
         self.n1 = net.cfg.n_steps + 1
 
     def state_major(self, qe: torch.Tensor) -> torch.Tensor:
         """(B, 5) float32 -> (B, 5, N + 1) float32, states [x, y, v, delta, theta] major."""
         qf, flip = fold_queries(qe, self.pw.fold)
-        out = torch.empty(len(qe), N_STATE, self.n1, dtype=torch.float32)
-        return _unfold(_routed(qf, self.edges, self._state_major, out), flip, state_axis=1)
+        buf = torch.empty(len(qe), N_STATE * self.n1, dtype=torch.float32)
+
+        def run(i, q, o):
+            self.experts[i].residual_into(q, o)
+
+        out = _routed(qf, self.edges, len(self.experts), run, buf).view(-1, N_STATE, self.n1)
+        self.experts[0].add_baseline(qf, out)
+        return _unfold(out, flip, state_axis=1)
 
     def __call__(self, qe: torch.Tensor) -> torch.Tensor:
         """(B, 5) float32 -> (B, N + 1, 5) float32."""

@@ -39,6 +39,10 @@ class TrainConfig:
         ridge-fitted on a subset and the one with the lowest validation loss is kept.
     ridge_lambda : float
         Ridge regularisation, relative to the mean diagonal of ``Phi^T Phi`` [-].
+    low_rank : str
+        How a factorised output layer is solved (:func:`ridge_fit`): ``"reduced"`` (reduced-rank
+        regression in the loss metric) or ``"pca"`` (the ridge solution projected on the
+        residual's principal subspace).
     epochs : int
         Upper bound on AdamW epochs (the reference: 2000; a time budget usually ends earlier).
     minutes : float
@@ -60,6 +64,7 @@ class TrainConfig:
     mirror: bool = True
     eps_scale: tuple[float, ...] = (1.0, 1.5, 2.0)
     ridge_lambda: float = 1e-7
+    low_rank: str = "reduced"
     epochs: int = 2000
     minutes: float = 30.0
     batch_size: int = 8192
@@ -103,19 +108,29 @@ def init_kernels(net: MPRBFN, qe: torch.Tensor, eps_scale: float, gen: torch.Gen
 
 
 def ridge_fit(net: MPRBFN, qe: torch.Tensor, R: torch.Tensor, lam: float, batch: int = 16384,
-              log: Callable[[str], None] | None = None) -> None:
+              log: Callable[[str], None] | None = None, low_rank: str = "reduced") -> None:
     """Solve the output layer by ridge regression for the current Z, c, eps.
 
-    The full ``(W, b)`` is the exact ridge solution. For a factorised layer (``rank`` r > 0)
-    ``V`` is the r leading principal directions of the normalised residual (accumulated in the
-    same pass), ``U = W V^T`` and ``b`` stays the full bias: the low-rank layer is the ridge
-    solution projected on the residual's principal subspace.
+    The full ``(W, b)`` is the exact ridge solution. For a factorised layer (``rank`` r > 0,
+    ``W = U V``) and ``b`` the full bias:
+
+    - ``low_rank="reduced"``: reduced-rank regression in the metric of the training loss. With
+      ``g = w * out_scale^2`` the loss weight of each normalised output, ``V`` spans the r leading
+      eigenvectors of ``G^(1/2) W^T Phi_c^T Phi_c W G^(1/2)`` (the covariance of the weighted fitted
+      values, ``Phi_c`` the centred features), ``U V = W G^(1/2) E E^T G^(-1/2)``, and ``b`` keeps
+      the mean. Without regularisation this is the exact minimiser of the weighted loss over all
+      rank-r layers (Eckart-Young on the fitted values).
+    - ``low_rank="pca"``: ``V`` is the r leading principal directions of the normalised residual
+      itself (unweighted) and ``U = W V^T``: the ridge solution projected on the residual's
+      principal subspace (the layout of the first checkpoints).
 
     Parameters
     ----------
     qe : (M, 5) start-frame queries; R : (M, n_out) residual targets in physical units
     lam : regularisation relative to the mean diagonal of Phi^T Phi
     """
+    if low_rank not in ("reduced", "pca"):
+        raise ValueError(f"low_rank must be 'reduced' or 'pca', got {low_rank!r}")
     k, rank = net.cfg.n_kernels, net.cfg.rank
     scale = net.out_scale.clone()
     live = scale > 0
@@ -131,13 +146,30 @@ def ridge_fit(net: MPRBFN, qe: torch.Tensor, R: torch.Tensor, lam: float, batch:
             Rn = torch.where(live, R[sl] / torch.where(live, scale, 1.0), 0.0)
             G += (phi.T @ phi).double()
             B += (phi.T @ Rn).double()
-            if rank:
+            if rank and low_rank == "pca":
                 Rd = Rn.double()
                 C += Rd.T @ Rd
                 S += Rd.sum(0)
         reg = lam * G.diagonal().mean()
-        G += reg * torch.eye(k + 1, dtype=torch.float64)
-        sol = torch.linalg.solve(G, B)
+        sol = torch.linalg.solve(G + reg * torch.eye(k + 1, dtype=torch.float64), B)
+        if rank and low_rank == "reduced":
+            n = G[k, k]                                         # the ones column: sample count
+            fbar = G[k, :k] / n                                 # mean feature (k,)
+            Gc = G[:k, :k] - n * torch.outer(fbar, fbar)        # centred Phi^T Phi
+            w = loss_weights(net.cfg.n_steps + 1).double()
+            sg = (w * scale.double() ** 2).sqrt()               # sqrt of each output's loss weight
+            Wg = sol[:k] * sg                                   # (k, n_out) in the loss metric
+            _, vec = torch.linalg.eigh(Wg.T @ Gc @ Wg)          # ascending eigenvalues
+            E = vec[:, -rank:].flip(1)                          # (n_out, r)
+            U = Wg @ E
+            V = E.T * torch.where(sg > 0, 1.0 / torch.where(sg > 0, sg, 1.0), 0.0)
+            net.U.copy_(U.float())
+            net.V.copy_(V.float())
+            net.b.copy_((sol[k] + fbar @ (sol[:k] - U @ V)).float())
+            if log:
+                log(f"ridge: {len(qe)} samples, K={k}, rank={rank} (reduced-rank), lambda={lam:g}, "
+                    f"{time.perf_counter() - t0:.1f} s")
+            return
         if rank:
             mean = S / len(qe)
             cov = C / len(qe) - torch.outer(mean, mean)
@@ -301,7 +333,7 @@ def train_model(q: np.ndarray, states: np.ndarray, shard: np.ndarray, cfg: Train
         trials = {}
         for es in cfg.eps_scale:
             init_kernels(net, qe, es, torch.Generator().manual_seed(cfg.seed))
-            ridge_fit(net, qe[sub], R[sub], cfg.ridge_lambda)
+            ridge_fit(net, qe[sub], R[sub], cfg.ridge_lambda, low_rank=cfg.low_rank)
             trials[es] = weighted_mse(net, qv, Rv, w)
         best_es = min(trials, key=trials.get)
         info["eps_scale_trials"] = {str(k): v for k, v in trials.items()}
@@ -310,7 +342,7 @@ def train_model(q: np.ndarray, states: np.ndarray, shard: np.ndarray, cfg: Train
             log(f"eps_scale trials (ridge on {len(sub)} samples, val loss): {trials}; using {best_es}")
         init_kernels(net, qe, best_es, torch.Generator().manual_seed(cfg.seed))
     info["loss_init_val"] = weighted_mse(net, qv, Rv, w)
-    ridge_fit(net, qe, R, cfg.ridge_lambda, log=log)
+    ridge_fit(net, qe, R, cfg.ridge_lambda, log=log, low_rank=cfg.low_rank)
     info["loss_ridge_val"] = weighted_mse(net, qv, Rv, w)
     info["ridge_s"] = time.perf_counter() - t1
     if log:

@@ -10,7 +10,7 @@ from riskplan.primitives.dataset import generate, load_dataset
 from riskplan.primitives.model import OutOfDomainWarning, load_model, save_checkpoint
 from riskplan.primitives.network import MPRBFN, FusedMPRBFN, NetworkConfig
 from riskplan.primitives.polynomial import hermite_baseline
-from riskplan.primitives.train import TrainConfig, prepare_tensors, ridge_fit, train_and_save
+from riskplan.primitives.train import TrainConfig, loss_weights, prepare_tensors, ridge_fit, train_and_save
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +110,7 @@ def test_low_rank_ridge_is_the_projected_full_solution(data):
             net.out_scale.fill_(1.0)
             net.Z.copy_(Z)
             net.eps.fill_(0.5)
-        ridge_fit(net, qe, R, lam=1e-12)
+        ridge_fit(net, qe, R, lam=1e-12, low_rank="pca")
     full, low = nets
     Rn = R.double().numpy()
     _, _, vt = np.linalg.svd(Rn - Rn.mean(0), full_matrices=False)
@@ -237,3 +237,54 @@ def test_train_missing_data_is_one_line_and_exit_2(tmp_path, capsys):
 
     assert main(["train", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "m.pt")]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def _weighted_loss(pred: np.ndarray, R: np.ndarray, g: np.ndarray) -> float:
+    return float((((pred - R) ** 2) * g).sum(1).mean())
+
+
+def test_reduced_rank_ridge_is_the_weighted_rank_r_optimum(data):
+    """Oracle: alternating least squares (numpy) on the weighted rank-r problem, started from the
+    principal-subspace projection, converges to the same loss; the projection itself is worse."""
+    _, d = data
+    rank, k = 6, 24
+    gen = torch.Generator().manual_seed(3)
+    Z = torch.randn(k, 5, generator=gen)
+    nets = {}
+    for how in ("reduced", "pca"):
+        net = MPRBFN(NetworkConfig(n_kernels=k, rank=rank))
+        qe, R = prepare_tensors(d.q, d.states, net)
+        with torch.no_grad():
+            net.in_mean.copy_(qe.mean(0))
+            net.in_std.copy_(qe.std(0))
+            sd = R.std(0)
+            net.out_scale.copy_(torch.where(sd > 1e-5, sd, torch.zeros_like(sd)))
+            net.Z.copy_(Z)
+            net.eps.fill_(0.5)
+        ridge_fit(net, qe, R, lam=1e-12, low_rank=how)
+        nets[how] = net
+    g = loss_weights(net.cfg.n_steps + 1).double().numpy()
+    Rp = R.double().numpy()
+    scale = net.out_scale.double().numpy()
+    with torch.no_grad():
+        phi = net.features(qe).double().numpy()
+        got = {h: (n.head(n.features(qe)) * n.out_scale).double().numpy() for h, n in nets.items()}
+    # ALS in physical units on the centred problem: pred = mean + (phi - phibar) U V
+    pc, rc = phi - phi.mean(0), Rp - Rp.mean(0)
+    live = scale > 0
+    gl, rl = g[live], rc[:, live]
+    V = np.linalg.svd(rl, full_matrices=False)[2][:rank]               # start: unweighted PCA
+    pinv = np.linalg.pinv(pc)
+    for _ in range(300):
+        # U: min sum_i ||(r_i - p_i U V) sqrt(g)||^2  ->  U = pinv(P) R G V^T (V G V^T)^-1
+        U = pinv @ (rl * gl) @ V.T @ np.linalg.inv((V * gl) @ V.T)
+        # V: per output, ordinary least squares on the latent Phi U (weights do not matter)
+        V = np.linalg.lstsq(pc @ U, rl, rcond=None)[0]
+    als = _weighted_loss(pc @ U @ V, rl, gl)
+    red = _weighted_loss(got["reduced"][:, live], Rp[:, live], gl)
+    pca = _weighted_loss(got["pca"][:, live], Rp[:, live], gl)
+    print(f"weighted loss: reduced-rank {red:.6g}, ALS {als:.6g}, principal projection {pca:.6g}")
+    assert red == pytest.approx(als, rel=1e-4)
+    assert red < pca
+    assert (~live).any()                    # the start state: fixed by the baseline
+    np.testing.assert_array_equal(got["reduced"][:, ~live], 0.0)

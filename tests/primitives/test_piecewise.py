@@ -60,6 +60,13 @@ def test_routing_by_speed_and_fused_form():
         fused = FusedPiecewiseMPRBFN(net)(qe)
     np.testing.assert_allclose(fused.numpy(), out.numpy(), atol=1e-4, rtol=1e-4)
     assert net.flops_per_query() == net.experts[0].flops_per_query()
+    # one speed bin only (the planner's case: every candidate shares the ego's v0), empty bins,
+    # and an empty batch
+    one = qe[(qe[:, 0] >= 7) & (qe[:, 0] < 14)]
+    with torch.no_grad():
+        np.testing.assert_allclose(FusedPiecewiseMPRBFN(net)(one).numpy(), net(one).numpy(),
+                                   atol=1e-4, rtol=1e-4)
+        assert FusedPiecewiseMPRBFN(net)(qe[:0]).shape == (0, 31, 5)
 
 
 def test_config_validation():
