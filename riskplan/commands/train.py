@@ -24,6 +24,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--low-rank", choices=("reduced", "pca"), default="reduced",
                    help="how the ridge fit solves the factorised layer: reduced-rank regression in the "
                         "loss metric (default) or the projection on the residual's principal subspace")
+    p.add_argument("--no-refit", action="store_true",
+                   help="do not re-solve the output layer by ridge after AdamW (default: refit, kept "
+                        "if it lowers the validation loss)")
     p.add_argument("--no-fold", action="store_true",
                    help="do not fold the mirror symmetry (default: queries with yf < 0 are mirrored)")
     p.add_argument("--v0-edges", default="7,14,21",
@@ -70,7 +73,8 @@ def _train(args: argparse.Namespace) -> int:
     except FileNotFoundError as exc:
         raise UserError(str(exc)) from exc
     cfg = TrainConfig(minutes=args.minutes, epochs=args.epochs, mirror=not args.no_mirror,
-                      threads=args.threads, seed=args.seed, low_rank=args.low_rank)
+                      threads=args.threads, seed=args.seed, low_rank=args.low_rank,
+                      refit=not args.no_refit)
     if args.batch_size:
         cfg = replace(cfg, batch_size=args.batch_size)
     if args.lr:

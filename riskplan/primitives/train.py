@@ -53,6 +53,9 @@ class TrainConfig:
         Peak AdamW learning rate (reference: 1e-3).
     weight_decay : float
         AdamW weight decay.
+    refit : bool
+        After AdamW, solve the output layer again by ridge for the final Z, c and eps, and keep
+        it if it lowers the validation loss (AdamW leaves W short of the optimum for its kernels).
     seed : int
         Seed of the initialisation and of the batch order.
     threads : int
@@ -70,6 +73,7 @@ class TrainConfig:
     batch_size: int = 8192
     lr: float = 3e-4
     weight_decay: float = 0.0
+    refit: bool = True
     seed: int = 0
     threads: int = 2
 
@@ -350,7 +354,27 @@ def train_model(q: np.ndarray, states: np.ndarray, shard: np.ndarray, cfg: Train
     if cfg.minutes > 0 and cfg.epochs > 0:
         info["adamw"] = fit_adamw(net, qe, R, qv, Rv, cfg, log=log, progress=progress)
         info["loss_final_val"] = info["adamw"]["best_val"]
+        if cfg.refit:
+            info["loss_refit_val"] = _refit_if_better(net, qe, R, qv, Rv, cfg, info["loss_final_val"], log)
+            info["loss_final_val"] = min(info["loss_final_val"], info["loss_refit_val"])
     return net, info
+
+
+def _refit_if_better(net: MPRBFN, qe, R, qv, Rv, cfg: TrainConfig, val: float,
+                     log: Callable[[str], None] | None) -> float:
+    """Ridge refit of the output layer after AdamW; the previous layer is restored unless the
+    refit lowers the validation loss ``val``. Returns the refit's validation loss."""
+    keep = {k: getattr(net, k).detach().clone() for k in ("W", "U", "V", "b") if getattr(net, k, None) is not None}
+    ridge_fit(net, qe, R, cfg.ridge_lambda, low_rank=cfg.low_rank)
+    v = weighted_mse(net, qv, Rv, loss_weights(net.cfg.n_steps + 1))
+    better = v < val
+    if not better:
+        with torch.no_grad():
+            for k, t in keep.items():
+                getattr(net, k).copy_(t)
+    if log:
+        log(f"refit after AdamW: val loss {val:.6g} -> {v:.6g} ({'kept' if better else 'discarded'})")
+    return v
 
 
 def fold_solutions(q: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -10,7 +10,15 @@ from riskplan.primitives.dataset import generate, load_dataset
 from riskplan.primitives.model import OutOfDomainWarning, load_model, save_checkpoint
 from riskplan.primitives.network import MPRBFN, FusedMPRBFN, NetworkConfig
 from riskplan.primitives.polynomial import hermite_baseline
-from riskplan.primitives.train import TrainConfig, loss_weights, prepare_tensors, ridge_fit, train_and_save
+from riskplan.primitives.train import (
+    TrainConfig,
+    _refit_if_better,
+    loss_weights,
+    prepare_tensors,
+    ridge_fit,
+    train_and_save,
+    weighted_mse,
+)
 
 
 @pytest.fixture(scope="module")
@@ -127,6 +135,7 @@ def test_training_reduces_loss_and_hits_endpoints(trained):
     ckpt, res, d = trained
     info = res["training"]
     assert info["loss_ridge_val"] < info["loss_init_val"]
+    assert info["loss_final_val"] == min(info["adamw"]["best_val"], info["loss_refit_val"])
     m = load_model(ckpt)
     q = d.q[:50]
     st = m.predict(q, out_of_domain="ignore")
@@ -288,3 +297,32 @@ def test_reduced_rank_ridge_is_the_weighted_rank_r_optimum(data):
     assert red < pca
     assert (~live).any()                    # the start state: fixed by the baseline
     np.testing.assert_array_equal(got["reduced"][:, ~live], 0.0)
+
+
+def test_refit_after_adamw_is_kept_only_if_it_lowers_the_validation_loss(data):
+    _, d = data
+    net = MPRBFN(NetworkConfig(n_kernels=32, rank=4))
+    qe, R = prepare_tensors(d.q, d.states, net)
+    with torch.no_grad():
+        net.in_mean.copy_(qe.mean(0))
+        net.in_std.copy_(qe.std(0))
+        net.out_scale.copy_(R.std(0).clamp(min=1e-3))
+        net.Z.copy_(torch.randn(32, 5, generator=torch.Generator().manual_seed(2)))
+        net.eps.fill_(0.5)
+        net.U.normal_(0.0, 0.1, generator=torch.Generator().manual_seed(3))   # far from the optimum
+        net.V.normal_(0.0, 0.1, generator=torch.Generator().manual_seed(4))
+    w = loss_weights(net.cfg.n_steps + 1)
+    cfg = TrainConfig(ridge_lambda=1e-9)
+    before = weighted_mse(net, qe, R, w)
+    v = _refit_if_better(net, qe, R, qe, R, cfg, before, log=None)
+    assert v < before
+    assert weighted_mse(net, qe, R, w) == pytest.approx(v)                  # kept
+    old = {k: t.detach().clone() for k, t in net.state_dict().items()}
+    with torch.no_grad():
+        net.U.mul_(1.01)                                                    # a slightly different layer
+    perturbed = {k: t.detach().clone() for k, t in net.state_dict().items()}
+    v2 = _refit_if_better(net, qe, R, qe, R, cfg, 0.0, log=None)           # nothing beats loss 0
+    assert v2 == pytest.approx(v, rel=1e-4)
+    for k, t in net.state_dict().items():
+        assert torch.equal(t, perturbed[k]), k                              # restored exactly
+    assert not torch.equal(perturbed["U"], old["U"])
