@@ -298,8 +298,9 @@ def train_model(q: np.ndarray, states: np.ndarray, shard: np.ndarray, cfg: Train
     Parameters
     ----------
     q : (M, 8) ego-frame queries; states : (M, N + 1, 5) OCP states; shard : (M,) shard index
-    init : a network to continue from (its normalisation, Z, c and eps are kept; W and b are
-        re-solved by ridge regression on this data before AdamW continues)
+    init : a network to continue from (its normalisation, Z, c and eps are kept; its output
+        layer is re-solved by ridge regression on this data, and the refit kept if it lowers
+        the validation loss, before AdamW continues)
 
     Returns
     -------
@@ -346,8 +347,12 @@ def train_model(q: np.ndarray, states: np.ndarray, shard: np.ndarray, cfg: Train
             log(f"eps_scale trials (ridge on {len(sub)} samples, val loss): {trials}; using {best_es}")
         init_kernels(net, qe, best_es, torch.Generator().manual_seed(cfg.seed))
     info["loss_init_val"] = weighted_mse(net, qv, Rv, w)
-    ridge_fit(net, qe, R, cfg.ridge_lambda, log=log, low_rank=cfg.low_rank)
-    info["loss_ridge_val"] = weighted_mse(net, qv, Rv, w)
+    if init is None:
+        ridge_fit(net, qe, R, cfg.ridge_lambda, log=log, low_rank=cfg.low_rank)
+        info["loss_ridge_val"] = weighted_mse(net, qv, Rv, w)
+    else:   # a warm start keeps its own output layer unless the refit is better
+        info["loss_ridge_val"] = min(info["loss_init_val"], _refit_if_better(
+            net, qe, R, qv, Rv, cfg, info["loss_init_val"], log))
     info["ridge_s"] = time.perf_counter() - t1
     if log:
         log(f"val loss: baseline only {info['loss_baseline_val']:.6g}, ridge {info['loss_ridge_val']:.6g}")
@@ -362,8 +367,9 @@ def train_model(q: np.ndarray, states: np.ndarray, shard: np.ndarray, cfg: Train
 
 def _refit_if_better(net: MPRBFN, qe, R, qv, Rv, cfg: TrainConfig, val: float,
                      log: Callable[[str], None] | None) -> float:
-    """Ridge refit of the output layer after AdamW; the previous layer is restored unless the
-    refit lowers the validation loss ``val``. Returns the refit's validation loss."""
+    """Ridge refit of the output layer (after AdamW, or of a warm start); the previous layer is
+    restored unless the refit lowers the validation loss ``val``. Returns the refit's validation
+    loss."""
     keep = {k: getattr(net, k).detach().clone() for k in ("W", "U", "V", "b") if getattr(net, k, None) is not None}
     ridge_fit(net, qe, R, cfg.ridge_lambda, low_rank=cfg.low_rank)
     v = weighted_mse(net, qv, Rv, loss_weights(net.cfg.n_steps + 1))
@@ -373,7 +379,7 @@ def _refit_if_better(net: MPRBFN, qe, R, qv, Rv, cfg: TrainConfig, val: float,
             for k, t in keep.items():
                 getattr(net, k).copy_(t)
     if log:
-        log(f"refit after AdamW: val loss {val:.6g} -> {v:.6g} ({'kept' if better else 'discarded'})")
+        log(f"ridge refit: val loss {val:.6g} -> {v:.6g} ({'kept' if better else 'discarded'})")
     return v
 
 

@@ -326,3 +326,16 @@ def test_refit_after_adamw_is_kept_only_if_it_lowers_the_validation_loss(data):
     for k, t in net.state_dict().items():
         assert torch.equal(t, perturbed[k]), k                              # restored exactly
     assert not torch.equal(perturbed["U"], old["U"])
+
+
+def test_warm_start_never_starts_worse_than_its_checkpoint(trained, tmp_path):
+    ckpt, _, d = trained
+    m = load_model(ckpt)
+    cfg = TrainConfig(test_every=8, val_every=8, minutes=0.02, epochs=2, batch_size=256, threads=1)
+    res = train_and_save(d, tmp_path / "cont.pt", cfg, m.net.cfg, "data", log=None, progress=False,
+                         init=m.net, init_meta=m.meta)
+    info = res["training"]
+    assert info["warm_start"]
+    assert info["loss_ridge_val"] <= info["loss_init_val"]
+    assert info["loss_final_val"] <= info["loss_ridge_val"]
+    assert load_model(tmp_path / "cont.pt").meta["training"]["warm_start"]
