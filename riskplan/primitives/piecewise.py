@@ -10,6 +10,8 @@ what one expert costs; capacity grows with the number of experts.
 
 Measured on the 401-shard data set (ridge fit only, K = 2048, rank 64, BENCHMARKS.md): folding
 alone lowers the validation loss from 0.116 to 0.083; folding with four speed bins to 0.060.
+On the full data set eight bins beat four under ridge only, but lose to four after AdamW
+(``benchmarks/results/primitives.md``), so the default is four bins of 7 m/s.
 
 Training data accounting: with ``fold`` on, a solution and its mirror image land on the same
 folded point, so mirror copies add nothing and are not used; every training sample is a real OCP
