@@ -80,16 +80,23 @@ def test_fused_matches_module(rank):
         np.testing.assert_allclose(FusedMPRBFN(net)(qe).numpy(), net(qe).numpy(), atol=1e-3, rtol=1e-4)
 
 
+def _kernels_at(net: MPRBFN, qe: torch.Tensor, Z: torch.Tensor, out_scale) -> MPRBFN:
+    """Set the input normalisation from ``qe``, the latent directions ``Z``, eps = 0.5 and the
+    output scale (a number or a per-output tensor): a network ready for :func:`ridge_fit`."""
+    with torch.no_grad():
+        net.in_mean.copy_(qe.mean(0))
+        net.in_std.copy_(qe.std(0))
+        net.out_scale.copy_(torch.as_tensor(out_scale, dtype=torch.float32).expand_as(net.out_scale))
+        net.Z.copy_(Z)
+        net.eps.fill_(0.5)
+    return net
+
+
 def test_ridge_matches_lstsq_and_reduces_loss(data):
     _, d = data
     net = MPRBFN(NetworkConfig(n_kernels=32, rank=0))
     qe, R = prepare_tensors(d.q, d.states, net)
-    with torch.no_grad():
-        net.in_mean.copy_(qe.mean(0))
-        net.in_std.copy_(qe.std(0))
-        net.out_scale.fill_(1.0)
-        net.Z.copy_(torch.randn(32, 5, generator=torch.Generator().manual_seed(1)))
-        net.eps.fill_(0.5)
+    _kernels_at(net, qe, torch.randn(32, 5, generator=torch.Generator().manual_seed(1)), 1.0)
     before = float((R**2).mean())
     ridge_fit(net, qe, R, lam=1e-12)
     with torch.no_grad():
@@ -112,13 +119,7 @@ def test_low_rank_ridge_is_the_projected_full_solution(data):
     gen = torch.Generator().manual_seed(3)
     Z = torch.randn(24, 5, generator=gen)
     for net in nets:
-        with torch.no_grad():
-            net.in_mean.copy_(qe.mean(0))
-            net.in_std.copy_(qe.std(0))
-            net.out_scale.fill_(1.0)
-            net.Z.copy_(Z)
-            net.eps.fill_(0.5)
-        ridge_fit(net, qe, R, lam=1e-12, low_rank="pca")
+        ridge_fit(_kernels_at(net, qe, Z, 1.0), qe, R, lam=1e-12, low_rank="pca")
     full, low = nets
     Rn = R.double().numpy()
     _, _, vt = np.linalg.svd(Rn - Rn.mean(0), full_matrices=False)
@@ -263,14 +264,9 @@ def test_reduced_rank_ridge_is_the_weighted_rank_r_optimum(data):
     for how in ("reduced", "pca"):
         net = MPRBFN(NetworkConfig(n_kernels=k, rank=rank))
         qe, R = prepare_tensors(d.q, d.states, net)
-        with torch.no_grad():
-            net.in_mean.copy_(qe.mean(0))
-            net.in_std.copy_(qe.std(0))
-            sd = R.std(0)
-            net.out_scale.copy_(torch.where(sd > 1e-5, sd, torch.zeros_like(sd)))
-            net.Z.copy_(Z)
-            net.eps.fill_(0.5)
-        ridge_fit(net, qe, R, lam=1e-12, low_rank=how)
+        sd = R.std(0)
+        ridge_fit(_kernels_at(net, qe, Z, torch.where(sd > 1e-5, sd, torch.zeros_like(sd))), qe, R,
+                  lam=1e-12, low_rank=how)
         nets[how] = net
     g = loss_weights(net.cfg.n_steps + 1).double().numpy()
     Rp = R.double().numpy()
@@ -303,12 +299,9 @@ def test_refit_after_adamw_is_kept_only_if_it_lowers_the_validation_loss(data):
     _, d = data
     net = MPRBFN(NetworkConfig(n_kernels=32, rank=4))
     qe, R = prepare_tensors(d.q, d.states, net)
+    _kernels_at(net, qe, torch.randn(32, 5, generator=torch.Generator().manual_seed(2)),
+                R.std(0).clamp(min=1e-3))
     with torch.no_grad():
-        net.in_mean.copy_(qe.mean(0))
-        net.in_std.copy_(qe.std(0))
-        net.out_scale.copy_(R.std(0).clamp(min=1e-3))
-        net.Z.copy_(torch.randn(32, 5, generator=torch.Generator().manual_seed(2)))
-        net.eps.fill_(0.5)
         net.U.normal_(0.0, 0.1, generator=torch.Generator().manual_seed(3))   # far from the optimum
         net.V.normal_(0.0, 0.1, generator=torch.Generator().manual_seed(4))
     w = loss_weights(net.cfg.n_steps + 1)
