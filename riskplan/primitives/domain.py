@@ -75,6 +75,9 @@ class Domain:
         (1 is the limit; the baseline is not optimal, so a margin keeps feasible goals) [-].
     tol : float
         Slack [-] used by :meth:`contains` (relative on ``s``, absolute [rad] / [m] elsewhere).
+    end_steering_zero : bool
+        Rollout goals steer back to ``delta = 0`` by the end (within the steering-rate bound), as the
+        OCP's ``delta(T) = 0`` of the MP-RBFN reference requires; affects sampling only.
     """
 
     horizon: float = 3.0
@@ -90,6 +93,7 @@ class Domain:
     rollout_fraction: float = 0.8
     proxy_max: float = 1.0
     tol: float = 1e-3
+    end_steering_zero: bool = True
 
     @property
     def n_steps(self) -> int:
@@ -259,6 +263,8 @@ class Domain:
             d_new = d + vd * dt
             # keep the lateral acceleration inside the reach at the current speed
             lim = self.delta_reach(v) * 0.97
+            if self.end_steering_zero:  # stay where delta can still return to 0 by the last control
+                lim = np.minimum(lim, 0.97 * p.v_delta_max * dt * (n - 2 - k))
             d_new = np.clip(d_new, -lim, lim)
             vd = (d_new - d) / dt
             a = np.clip(a_cmd[:, k], a_prev - p.jerk_max * dt, a_prev + p.jerk_max * dt)

@@ -15,8 +15,9 @@ where ``a_lat = v^2 tan(delta) / l_wb``.
 Constraints: velocity, steering, acceleration and steering-rate bounds, the longitudinal jerk
 bound ``|a_k - a_prev_k| <= jerk_max dt`` (k >= 1), the combined-acceleration ellipse at every
 node (the C1 form of :func:`riskplan.vehicle.limits.casadi_combined_acceleration`), the start
-state, the goal pose ``(x, y, theta)(T)`` and ``u(T) = 0`` (the last control is zero, as in the
-reference). The terminal velocity and steering angle are free.
+state, the goal pose ``(x, y, theta)(T)``, ``delta(T) = 0`` and ``u(T) = 0`` (the last control is
+zero, so the final acceleration is zero), as in the MP-RBFN reference. The terminal velocity is
+free. The lateral weight is the reference's ``j_lat^2 / 0.16``.
 """
 
 from __future__ import annotations
@@ -54,8 +55,12 @@ class OCPConfig:
         w1, weight of the squared longitudinal jerk [s^6/m^2]: 1 / 10, the MP-RBFN reference's
         ``j_long^2 / 10`` (10 m/s^3 is its jerk bound).
     w_lat : float
-        w2, weight of the squared lateral jerk: 1 / 0.4, the reference's ``j_lat^2 / 0.4``
-        (0.4 rad/s is its steering-rate bound).
+        w2, weight of the squared lateral jerk [s^6/m^2]: 1 / 0.4^2, the MP-RBFN reference's
+        ``((1 / 0.4) j_lat)^2 = j_lat^2 / 0.16`` (it weights each control by one over its bound,
+        0.4 rad/s the steering-rate bound, the square outside the weight).
+    terminal_steering_zero : bool
+        Fix the final steering angle ``delta(T) = 0`` as the reference does (with ``u(T) = 0``, the
+        final acceleration is 0 too). False leaves ``delta(T)`` free (the project's first OCP).
     vehicle : VehicleParams
         Vehicle limits (BMW 320i).
     max_iter : int
@@ -73,7 +78,8 @@ class OCPConfig:
     horizon: float = 3.0
     dt: float = 0.1
     w_long: float = 1.0 / 10.0
-    w_lat: float = 1.0 / 0.4
+    w_lat: float = 1.0 / 0.4**2
+    terminal_steering_zero: bool = True
     vehicle: VehicleParams = field(default_factory=lambda: BMW_320I)
     max_iter: int = 60
     tol: float = 1e-8
@@ -188,10 +194,13 @@ def _build(cfg: OCPConfig, solver: str):
         jl = (U[k][0] - X[k][5]) / dt
         jt = (_lat_acc(xn, p.wheelbase) - _lat_acc(X[k], p.wheelbase)) / dt
         cost += dt * (cfg.w_long * jl**2 + cfg.w_lat * jt**2)
-    g.append(ca.vertcat(X[n][0] - par[2], X[n][1] - par[3], X[n][4] - par[4]))
-    lbg += [0.0] * 3
-    ubg += [0.0] * 3
-    eq += [True] * 3
+    terminal = [X[n][0] - par[2], X[n][1] - par[3], X[n][4] - par[4]]
+    if cfg.terminal_steering_zero:
+        terminal.append(X[n][3])
+    g.append(ca.vertcat(*terminal))
+    lbg += [0.0] * len(terminal)
+    ubg += [0.0] * len(terminal)
+    eq += [True] * len(terminal)
     nlp = {"x": ca.vertcat(*w), "p": par, "f": cost, "g": ca.vertcat(*g)}
     if solver == "fatrop":
         opts = {"expand": True, "structure_detection": "auto", "equality": eq, "print_time": False,
@@ -257,6 +266,8 @@ def recheck(par: np.ndarray, states_solver: np.ndarray, controls: np.ndarray, cf
     with np.errstate(invalid="ignore", over="ignore"):
         sim = rollout(x0, controls, cfg.dt, cfg.vehicle)
         goal_err = np.abs(sim[..., -1, :][..., [0, 1, 4]] - par[..., 2:5]).max(-1)
+        if cfg.terminal_steering_zero:
+            goal_err = np.maximum(goal_err, np.abs(sim[..., -1, 3]))
         track_err = np.abs(sim - states_solver).max((-1, -2))
         lim = check_limits(sim, controls, cfg.vehicle, tol=cfg.limit_tol)
         jerk = np.abs(np.diff(controls[..., 0], axis=-1)).max(-1)

@@ -121,6 +121,9 @@ def test_rollout_goals_are_mostly_feasible():
     # the sampler through the solver)
     from riskplan.primitives.ocp import solve_min_jerk
 
-    q = DEFAULT_DOMAIN._draw_rollout(12, np.random.default_rng(9))
-    ok = [solve_min_jerk(qq).ok for qq in q]
-    assert np.mean(ok) >= 0.8
+    q = DEFAULT_DOMAIN._draw_rollout(30, np.random.default_rng(9))
+    assert len(q) >= 20
+    # fatrop first, IPOPT for its failures (the generator's --fallback): feasibility, not one solver
+    ok = [solve_min_jerk(qq).ok or solve_min_jerk(qq, "ipopt").ok for qq in q]
+    assert np.mean(ok) >= 0.9
+

@@ -82,7 +82,49 @@ def test_recheck_rejects_tampered_solution():
     bad[5, 1] = 0.5  # beyond the steering-rate bound 0.4
     ok, _ = recheck(q[3:], r.states, bad, OCPConfig())
     assert not ok
-    assert STATUS_RECHECK_FAILED != STATUS_OK
+
+
+def test_recheck_failure_is_reported_with_its_status():
+    # a goal tolerance no real solve meets: the solver succeeds, the re-check must refuse it
+    q = np.array([0, 0, 0, 10.0, 0, 32.0, 1.0, 0.05])
+    r = solve_min_jerk(q, cfg=OCPConfig(goal_tol=-1.0))
+    assert r.status == STATUS_RECHECK_FAILED
+    assert not r.ok
+
+
+def test_terminal_steering_and_acceleration_are_zero_as_the_reference():
+    qs = DEFAULT_DOMAIN.sample(10, np.random.default_rng(21))
+    n_ok = 0
+    for q in qs:
+        r = solve_min_jerk(q)
+        if not r.ok:
+            continue
+        n_ok += 1
+        assert abs(r.states[-1, 3]) <= 1e-4  # delta(T) = 0
+        np.testing.assert_allclose(r.controls[-1], 0, atol=1e-6)  # a(T) = 0, v_delta(T) = 0
+    assert n_ok >= 5
+    # the first OCP (delta(T) free) ends with a non-zero steering angle on a turning goal
+    q = np.array([0, 0, 0, 6.0, 0.0, 15.0, 3.0, 0.6])
+    free = solve_min_jerk(q, cfg=OCPConfig(terminal_steering_zero=False))
+    fixed = solve_min_jerk(q)
+    assert free.ok and fixed.ok
+    assert abs(free.states[-1, 3]) > 1e-2 and abs(fixed.states[-1, 3]) <= 1e-4
+
+
+def test_cost_is_the_reference_weighting():
+    """Oracle: the reported optimum equals j_long^2 / 10 + j_lat^2 / 0.16 summed in numpy."""
+    cfg = OCPConfig()
+    assert cfg.w_lat == pytest.approx(1 / 0.16) and cfg.w_long == pytest.approx(0.1)
+    q = np.array([0, 0, 0, 9.0, 0.05, 25.0, 2.5, 0.2])
+    r = solve_min_jerk(q)
+    assert r.ok
+    x, u, dt, wb = r.states, r.controls, cfg.dt, cfg.vehicle.wheelbase
+    a_lat = x[:, 2] ** 2 * np.tan(x[:, 3]) / wb
+    a_prev = np.concatenate([[u[0, 0]], u[:-1, 0]])  # a_prev_0 is free: the optimum sets it to a_0
+    j_long = (u[:, 0] - a_prev) / dt
+    j_lat = np.diff(a_lat) / dt
+    ref = np.sum(dt * (j_long**2 / 10 + j_lat**2 / 0.16))
+    assert r.cost == pytest.approx(ref, rel=1e-4, abs=1e-8)
 
 
 def test_fatrop_matches_ipopt():
@@ -91,12 +133,16 @@ def test_fatrop_matches_ipopt():
     for q in qs:
         a = solve_min_jerk(q, "fatrop")
         b = solve_min_jerk(q, "ipopt")
-        assert a.ok == b.ok or not (a.ok and b.ok)
         if a.ok and b.ok:
             compared += 1
             np.testing.assert_allclose(a.states, b.states, atol=1e-4)
             assert abs(a.cost - b.cost) <= 1e-6 * max(1.0, abs(b.cost))
     assert compared >= 5
+    # a boundary condition both solve: they must agree (not only when both happen to succeed)
+    q = np.array([0, 0, 0, 10.0, 0, 32.0, 1.0, 0.05])
+    a, b = solve_min_jerk(q, "fatrop"), solve_min_jerk(q, "ipopt")
+    assert a.ok and b.ok
+    np.testing.assert_allclose(a.states, b.states, atol=1e-4)
 
 
 def test_bad_q_raises():
