@@ -59,7 +59,8 @@ class ProcessPool:
     planner's multi-threaded C++ (commonroad-clcs) whose thread pool does not survive a fork.
     ``fork`` remains available (tests use it for planners registered only in the test process).
 
-    A worker that dies (a crash in native code) breaks the pool: it is rebuilt and the tasks that
+    Each worker exits within about a second when this process dies, even by ``kill -9``
+    (:func:`riskplan.runtime.die_with_parent`). A worker that dies (a crash in native code) breaks the pool: it is rebuilt and the tasks that
     were in flight run again one at a time; a task whose worker dies while it runs alone fails with
     ``BrokenProcessPool`` (its row says so) and the batch goes on. A task past ``kill_after`` is
     failed with :class:`TaskKilled` and the workers are killed (the others in flight run again).
@@ -77,7 +78,11 @@ class ProcessPool:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context(self.start_method))
+        from riskplan.runtime import die_with_parent
+
+        # every worker exits when this process dies (kill -9 included): no orphans holding memory
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context(self.start_method),
+                                   initializer=die_with_parent, initargs=(os.getpid(),))
 
     def _kill_workers(self) -> None:
         for proc in list(getattr(self._executor, "_processes", {}).values()):

@@ -130,19 +130,32 @@ def resolve_planner(name: str, config: BenchConfig) -> dict:
 
 
 def _write_config(out: Path, entry: dict) -> None:
+    """Append ``entry`` to ``DIR/config.json`` atomically (called with the folder's lock held)."""
     path = out / "config.json"
     doc = {"runs": []}
     if path.is_file():
         try:
             doc = json.loads(path.read_text())
             doc.setdefault("runs", [])
-        except (json.JSONDecodeError, AttributeError):
+        except (json.JSONDecodeError, AttributeError, UnicodeDecodeError):
             path.replace(out / "config.json.bad")
+            _note(f"{path} was unreadable; kept as config.json.bad, a new one started")
             doc = {"runs": []}
     doc["runs"].append(entry)
-    tmp = out / "config.json.tmp"
-    tmp.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    tmp = out / f".config.json.{os.getpid()}.tmp"
+    with open(tmp, "w") as fh:
+        fh.write(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
     os.replace(tmp, path)
+
+
+def _note(msg: str) -> None:
+    """One line on stderr about something the run repaired or took over."""
+    print(f"riskplan bench: note: {msg}", file=sys.stderr, flush=True)
+
+
+LOCK_NAME = ".bench.lock"
 
 
 def run_bench(config: BenchConfig) -> BenchSummary:
@@ -152,7 +165,6 @@ def run_bench(config: BenchConfig) -> BenchSummary:
     ------
     ValueError for bad input (missing folder or list, unknown planner or predictor).
     """
-    from riskplan import __version__
     from riskplan.planning import planner_names
     from riskplan.scenario.prediction import build_predictor
 
@@ -162,10 +174,26 @@ def run_bench(config: BenchConfig) -> BenchSummary:
     if unknown:
         raise ValueError(f"unknown planner {', '.join(map(repr, unknown))}; choose from {', '.join(known)}")
     files = discover_scenarios(config.scenarios, config.list_file, config.limit)
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
+    from riskplan.runtime import DirLock, writable_dir
+
+    out = writable_dir(config.out, "results folder")  # read-only, /proc, a file: one line, before any work
+    lock = DirLock(out, LOCK_NAME, "results folder").acquire()  # a second bench on it is refused
+    try:
+        return _run_locked(config, files, out, lock)
+    finally:
+        lock.release()
+
+
+def _run_locked(config: BenchConfig, files: list, out: Path, lock) -> BenchSummary:
+    from riskplan import __version__
+
+    if lock.stale_pid is not None:
+        _note(f"took over the lock of an earlier run (pid {lock.stale_pid}) that ended without releasing it")
     table = ResultsTable(out)
-    table.repair()
+    dropped = table.repair()  # refuses a foreign or binary results.csv untouched (TableError)
+    if dropped:
+        _note(f"dropped the partial last row of {table.path} ({dropped} bytes, left by an interrupted run); "
+              "its job runs again")
 
     resolved = {p: resolve_planner(p, config) for p in dict.fromkeys(config.planners)}
     jobs = make_jobs(files, list(resolved), {p: r["replan_every"] for p, r in resolved.items()}, config.predictor,

@@ -1,7 +1,8 @@
 """The results table: a CSV file with one row per finished job, appended and fsynced row by row.
 
 Killing a run can at worst leave a partial last line; :meth:`ResultsTable.repair` drops it before
-anything is appended, so a resumed run never duplicates or corrupts rows.
+anything is appended (and only in a file whose header is this table's: a foreign or binary file is
+refused untouched), so a resumed run never duplicates or corrupts rows.
 """
 
 from __future__ import annotations
@@ -74,10 +75,46 @@ class ResultsTable:
     def exists(self) -> bool:
         return self.path.is_file()
 
+    def check(self) -> None:
+        """Check that an existing file is a results table of this layout before anything writes to it.
+
+        Raises
+        ------
+        TableError (one line) for a file that is not UTF-8 text (binary), has no or another header
+        (a foreign CSV or a table of another layout); the file is left untouched.
+        """
+        if not self.exists() or self.path.stat().st_size == 0:
+            return
+        data = self.path.read_bytes()
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError:
+            raise TableError(f"{self.path} is not a results table (not UTF-8 text); it was left untouched, "
+                             "use another --out") from None
+        if "\x00" in text:
+            raise TableError(f"{self.path} is not a results table (binary data); it was left untouched, "
+                             "use another --out")
+        first = text.split("\n", 1)[0].rstrip("\r")
+        try:
+            header = next(csv.reader([first]), [])
+        except csv.Error:
+            header = []
+        if header != list(COLUMNS):
+            what = ("lacks the results header" if not {"scenario", "planner", "outcome"} <= set(header)
+                    else "has another column layout")
+            raise TableError(f"{self.path} is not a results table of this riskplan version ({what}); it was left "
+                             "untouched, use another --out")
+        if "\n" not in text:
+            raise TableError(f"{self.path} has a partial header line; it was left untouched, use another --out")
+
     def repair(self) -> int:
-        """Drop a partial last line (no trailing newline, left by a killed run); returns bytes dropped."""
+        """Drop a partial last line (no trailing newline, left by a killed run); returns bytes dropped.
+
+        Only a file that passes :meth:`check` is touched (TableError otherwise).
+        """
         if not self.exists():
             return 0
+        self.check()
         data = self.path.read_bytes()
         if not data or data.endswith(b"\n"):
             return 0
@@ -118,7 +155,15 @@ class ResultsTable:
         """
         if not self.exists():
             raise TableError(f"no results table {self.path}")
-        with open(self.path, newline="") as fh:
+        try:
+            return self._read(strict)
+        except UnicodeDecodeError:
+            raise TableError(f"{self.path} is not a results table (not UTF-8 text)") from None
+        except csv.Error as exc:
+            raise TableError(f"{self.path} is not a results table ({exc})") from None
+
+    def _read(self, strict: bool) -> list[dict]:
+        with open(self.path, newline="", encoding="utf-8") as fh:
             reader = csv.reader(fh)
             header = next(reader, None)
             if header is None:

@@ -40,6 +40,8 @@ def run(args: argparse.Namespace) -> int:
     planners = tuple(n.strip() for n in args.planners.split(",") if n.strip())
     if args.workers is not None and args.workers < 0:
         raise UserError(f"--workers must be >= 0, got {args.workers}")
+    if args.replan_every is not None and args.replan_every < 1:
+        raise UserError(f"--replan-every must be >= 1 step, got {args.replan_every}")
     if args.limit is not None and args.limit < 1:
         raise UserError(f"--limit must be >= 1, got {args.limit}")
     try:

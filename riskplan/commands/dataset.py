@@ -44,8 +44,8 @@ def _generate(args: argparse.Namespace) -> int:
         res = generate(args.out, args.count, workers=args.workers, shard_size=args.shard_size,
                        base_seed=args.seed, ray_address=args.ray, xcheck_fraction=args.xcheck,
                        fallback=args.fallback, progress=not args.no_progress)
-    except ValueError as exc:
-        raise UserError(str(exc)) from exc
+    except ValueError as exc:  # settings mismatch, locked or unwritable folder
+        raise UserError(str(exc)) from None
     print(json.dumps(res), file=sys.stdout, flush=True)
     return 0
 
@@ -56,8 +56,8 @@ def _info(args: argparse.Namespace) -> int:
 
     try:
         d = load_dataset(args.data)
-    except FileNotFoundError as exc:
-        raise UserError(str(exc)) from exc
+    except (FileNotFoundError, ValueError) as exc:  # ValueError: DatasetError (corrupt shard), one line
+        raise UserError(str(exc)) from None
     st = dict(d.stats)
     st["success_rate"] = st["kept"] / max(st["solves"], 1)
     st["kept_with_mirror_counted_half"] = 1.5 * st["kept"]

@@ -24,6 +24,13 @@ def run(args: argparse.Namespace) -> int:
     from riskplan.cli import UserError
     from riskplan.report.writer import write_report
 
+    from pathlib import Path
+
+    d = Path(args.dir)
+    if d.is_file():
+        raise UserError(f"{d} is a file; give the results folder that holds it (e.g. {d.parent})")
+    if not d.exists():
+        raise UserError(f"results folder {d} does not exist")
     try:
         path = write_report(args.dir, args.reference, args.reference_planner)
     except TableError as exc:

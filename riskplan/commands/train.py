@@ -70,8 +70,8 @@ def _train(args: argparse.Namespace) -> int:
         pw = None
     try:
         data = load_dataset(args.data, max_shards=args.max_shards)
-    except FileNotFoundError as exc:
-        raise UserError(str(exc)) from exc
+    except (FileNotFoundError, ValueError) as exc:  # ValueError: a corrupt shard (DatasetError)
+        raise UserError(str(exc)) from None
     cfg = TrainConfig(minutes=args.minutes, epochs=args.epochs, mirror=not args.no_mirror,
                       threads=args.threads, seed=args.seed, low_rank=args.low_rank,
                       refit=not args.no_refit)

@@ -10,6 +10,9 @@ Each shard holds ``q`` (n, 8), ``states`` (n, N + 1, 5), ``controls`` (n, N, 2),
 (:data:`riskplan.primitives.ocp.STATUS_OK` = 0 for a kept solve), ``solver`` (n,) (0 fatrop,
 1 ipopt), ``iterations`` (n,), ``seed`` (the shard's entropy), ``xcheck_q`` / ``xcheck_err``
 (IPOPT re-solves of a random subset and their largest state difference to fatrop) and timing.
+On resume every existing shard is verified (:func:`verify_shard`: it loads, has every key, stores
+the index of its name and that index's seed, consistent sizes); a bad one and stray temporary
+files are reported and recomputed. The folder is locked (``.generate.lock``) while a run writes it.
 The shard seed is ``numpy.random.SeedSequence([base_seed, shard_index])``, so shard ``i`` is the
 same whoever computes it (up to floating-point rounding: numpy's SIMD functions may differ by one
 ulp with memory alignment) and a re-run only computes the shards that are missing.
@@ -169,8 +172,72 @@ def prepare(out: Path, domain: Domain, cfg: OCPConfig, base_seed: int, shard_siz
 
 
 def missing_shards(out: Path, n_shards: int) -> list[int]:
-    """Indices in ``range(n_shards)`` without a finished shard file."""
+    """Indices in ``range(n_shards)`` without a finished shard file (existence only; see :func:`bad_shards`)."""
     return [i for i in range(n_shards) if not shard_path(out, i).exists()]
+
+
+class DatasetError(ValueError):
+    """A data set that cannot be used (corrupt or misplaced shard); the message is one line."""
+
+
+SHARD_KEYS = ("q", "states", "controls", "status", "solver", "iterations", "seed", "index", "xcheck_idx",
+              "xcheck_err", "wall_s", "cpu_s")
+
+
+def verify_shard(path: str | Path, index: int, meta: dict) -> str | None:
+    """Why the shard file ``path`` is not a valid shard ``index`` of the data set ``meta``, or None.
+
+    Checks that it loads (a truncated or 0-byte file does not), has every key of
+    :data:`SHARD_KEYS`, stores the index of its name (a shard copied under another name does not)
+    and the seed of that index, and that its arrays have consistent sizes: ``q`` (n, 8),
+    ``states`` (n, N + 1, 5), ``controls`` (n, N, 2), ``status`` / ``solver`` / ``iterations`` (n,)
+    with ``n`` the data set's shard size and ``N`` its OCP's steps.
+    """
+    import zipfile
+
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in SHARD_KEYS if k not in z.files]
+            if missing:
+                return f"lacks {', '.join(missing)}"
+            arrays = {k: z[k] for k in SHARD_KEYS}
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile, KeyError) as exc:
+        return f"unreadable ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'truncated'})"
+    stored = int(arrays["index"])
+    if stored != index:
+        return f"stores shard index {stored} (a copy of shard {stored}?)"
+    if list(arrays["seed"].astype(str)) != [str(e) for e in np.atleast_1d(
+            shard_seed(meta["base_seed"], index).entropy)]:
+        return "its seed is not the seed of its index"
+    n = int(meta["shard_size"])
+    steps = int(round(meta["ocp"]["horizon"] / meta["ocp"]["dt"])) if "horizon" in meta.get("ocp", {}) else None
+    want = {"q": (n, 8), "status": (n,), "solver": (n,), "iterations": (n,)}
+    if steps is not None:
+        want.update(states=(n, steps + 1, 5), controls=(n, steps, 2))
+    for k, shape in want.items():
+        if arrays[k].shape != shape:
+            return f"{k} has shape {arrays[k].shape}, expected {shape}"
+    if len(arrays["xcheck_idx"]) != len(arrays["xcheck_err"]):
+        return "xcheck_idx and xcheck_err differ in length"
+    return None
+
+
+def stray_temporaries(out: Path) -> list[Path]:
+    """Temporary shard files left by a killed run (``.shard_*.tmp.npz``)."""
+    return sorted(Path(out).glob(".shard_*.tmp.npz"))
+
+
+def bad_shards(out: Path, n_shards: int, meta: dict) -> dict[int, str]:
+    """Existing shard files in ``range(n_shards)`` that fail :func:`verify_shard`, with the reason."""
+    bad = {}
+    for i in range(n_shards):
+        p = shard_path(out, i)
+        if p.exists():
+            why = verify_shard(p, i, meta)
+            if why is not None:
+                bad[i] = why
+    return bad
 
 
 def _local_map(fn: Callable, specs: list, workers: int) -> Iterator:
@@ -181,8 +248,12 @@ def _local_map(fn: Callable, specs: list, workers: int) -> Iterator:
         for s in specs:
             yield fn(s)
         return
+    from riskplan.runtime import die_with_parent
+
     ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+    # workers exit when this process dies (kill -9 included) instead of finishing their shard as orphans
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=die_with_parent,
+                             initargs=(os.getpid(),)) as ex:
         futures = [ex.submit(fn, s) for s in specs]
         try:
             for f in as_completed(futures):
@@ -233,9 +304,37 @@ def generate(out: str | Path, count: int, workers: int = 2, shard_size: int = 20
     cfg = cfg or OCPConfig()
     if count <= 0 or shard_size <= 0 or workers <= 0:
         raise ValueError("count, shard_size and workers must be positive")
-    out = Path(out)
+    from riskplan.runtime import DirLock, writable_dir
+
+    out = writable_dir(out, "data set folder")
+    lock = DirLock(out, ".generate.lock", "data set folder").acquire()  # one generate per folder
+    try:
+        return _generate_locked(out, count, workers, shard_size, base_seed, ray_address, domain, cfg,
+                                xcheck_fraction, fallback, progress, log)
+    finally:
+        lock.release()
+
+
+def _note(msg: str, log: Callable[[str], None] | None) -> None:
+    import sys
+
+    if log is not None:
+        log(msg)
+    else:
+        print(f"riskplan dataset: note: {msg}", file=sys.stderr, flush=True)
+
+
+def _generate_locked(out: Path, count, workers, shard_size, base_seed, ray_address, domain, cfg,
+                     xcheck_fraction, fallback, progress, log) -> dict:
     meta = prepare(out, domain, cfg, base_seed, shard_size, xcheck_fraction, fallback)
+    meta = json.loads(json.dumps(meta))
     n_shards = -(-int(count) // int(shard_size))
+    for tmp in stray_temporaries(out):  # the folder is locked: nobody else is writing them
+        tmp.unlink(missing_ok=True)
+        _note(f"removed {tmp.name}, a partial shard left by an interrupted run", log)
+    for i, why in bad_shards(out, n_shards, meta).items():
+        shard_path(out, i).unlink()
+        _note(f"{shard_path(out, i).name} is not a valid shard ({why}); recomputing it", log)
     todo = missing_shards(out, n_shards)
     specs = [ShardSpec(i, shard_size, base_seed, xcheck_fraction, fallback, meta["domain"], meta["ocp"])
              for i in todo]
@@ -282,7 +381,10 @@ def load_meta(data: str | Path) -> dict:
     path = Path(data) / META_NAME
     if not path.exists():
         raise FileNotFoundError(f"{path} not found: not a data set directory")
-    return json.loads(path.read_text())
+    try:
+        return json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DatasetError(f"{path} is not a data set description ({type(exc).__name__})") from None
 
 
 @dataclass
@@ -316,6 +418,11 @@ def load_dataset(data: str | Path, max_shards: int | None = None, dtype=np.float
     files = shard_files(data)
     if max_shards is not None:
         files = files[:max_shards]
+    for f in files:  # a corrupt or misplaced shard: one line, not a BadZipFile / EOFError traceback
+        why = verify_shard(f, int(f.stem.split("_")[1]), meta)
+        if why is not None:
+            raise DatasetError(f"{f} is not a valid shard ({why}); run `riskplan dataset generate` with the "
+                               "same settings again to recompute it, or delete it")
     qs, sts, cts, sh = [], [], [], []
     solves = kept = 0
     wall = cpu = 0.0

@@ -40,7 +40,9 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         if self.horizon_steps < 1 or self.replan_every < 1:
-            raise ValueError("SimConfig.horizon_steps and replan_every must be >= 1")
+            bad = "replan_every (--replan-every)" if self.replan_every < 1 else "horizon_steps"
+            value = self.replan_every if self.replan_every < 1 else self.horizon_steps
+            raise ValueError(f"{bad} must be >= 1 step, got {value}")
 
 
 @dataclass
