@@ -175,9 +175,42 @@ def _contour_rectangles(net, width: float = 1e-5):
     return group
 
 
+DRIVABLE_TOLERANCE = 0.05
+"""Each lanelet polygon is grown by this much [m] before the union of the drivable area, so that
+seams between adjacent lanelets (float gaps) do not count as off-road."""
+
+
+class DrivableArea:
+    """The union of the lanelet polygons (prepared): the ego footprint must lie inside it.
+
+    The checker's ``obb_rectangles`` boundary leaves out the ends of dead-end lanes and unlinked
+    lanelet joins, so a pose driven past such an end, or fully off the road, touches none of its
+    rectangles; containment in the union closes that gap.
+    """
+
+    def __init__(self, lanelet_network, tol: float = DRIVABLE_TOLERANCE) -> None:
+        import shapely
+        from shapely.ops import unary_union
+
+        polys = [shapely.make_valid(ll.polygon.shapely_object).buffer(tol) for ll in lanelet_network.lanelets]
+        self.area = unary_union(polys) if polys else shapely.Polygon()
+        shapely.prepare(self.area)
+
+    def contains_box(self, center_xy, heading: float, length: float, width: float) -> bool:
+        """True if the box (centre [m], heading [rad], length x width [m]) lies inside the area."""
+        import shapely
+
+        c, s = math.cos(heading), math.sin(heading)
+        hl, hw = 0.5 * length, 0.5 * width
+        x, y = float(center_xy[0]), float(center_xy[1])
+        corners = [(x + c * a - s * b, y + s * a + c * b) for a, b in ((hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw))]
+        return bool(self.area.contains(shapely.Polygon(corners)))
+
+
 class RoadBoundary:
     """The map's road boundary as the drivability checker builds it (``obb_rectangles``), for the
-    judge and for planners that check their trajectories against the real boundary."""
+    judge and for planners that check their trajectories against the real boundary; the judge also
+    requires the footprint to lie inside the drivable area (:class:`DrivableArea`)."""
 
     def __init__(self, cr_scenario, params: VehicleParams = BMW_320I) -> None:
         from commonroad_dc.boundary.boundary import create_road_boundary_obstacle
@@ -191,6 +224,12 @@ class RoadBoundary:
         else:
             _, self.shapes = create_road_boundary_obstacle(cr_scenario, method="obb_rectangles")
         self._params = params
+        self.drivable = DrivableArea(cr_scenario.lanelet_network)
+
+    def on_road(self, center_xy, heading: float) -> bool:
+        """True if the ego box at a centre [m] and heading [rad] lies inside the drivable area."""
+        p = self._params
+        return self.drivable.contains_box(center_xy, float(heading), p.length, p.width)
 
     def rect(self, center_xy, heading):
         """The ego box at a centre position [m] and heading [rad] as a pycrcc RectOBB."""
@@ -229,6 +268,8 @@ class CommonRoadJudge:
         rect = self.boundary.rect(center_xy, heading)
         if self.boundary.shapes.collide(rect):
             return "road boundary"
+        if not self.boundary.on_road(center_xy, heading):  # past a dead end / fully off the road
+            return "road boundary (off the drivable area)"
         if time_step not in self._slices:
             self._slices[time_step] = self._cc.time_slice(int(time_step))
         if self._slices[time_step].collide(rect):
