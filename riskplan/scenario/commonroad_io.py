@@ -34,6 +34,8 @@ class RoadConfig:
     max_lateral : longest lateral clearance reported to the planner [m]
     goal_route_tolerance : a route that passes farther than this from the goal region counts as
         no route [m]
+    recentre_above : a scenario whose map or ego start lies farther than this from the origin [m] is
+        translated to start near it (:func:`_recentre`; UTM-sized maps, ~7e5 m, are left as they are)
     time_limit_factor : a run ends with ``time_limit`` after this factor x the goal's latest step
         (paper Fig. "Aggregated success rate"; Frenetix's handler uses 1.7)
     """
@@ -46,6 +48,7 @@ class RoadConfig:
     time_limit_factor: float = 1.7
     goal_route_tolerance: float = 5.0
     max_lateral: float = 15.0
+    recentre_above: float = 1e6
 
 
 def _check_file(path: str) -> None:
@@ -327,12 +330,12 @@ def load_scenario(path: str, params: VehicleParams = BMW_320I, config: RoadConfi
         try:
             cr_scenario, problems = CommonRoadFileReader(path).open()
         except Exception as exc:
-            raise ScenarioError(f"{path}: cannot read the CommonRoad scenario ({type(exc).__name__}: {exc})"
-                                ) from None
+            raise ScenarioError(f"{path}: cannot read the CommonRoad scenario ({_clean(exc)})") from None
     pps = list(problems.planning_problem_dict.values())
     if not pps:
         raise ScenarioError(f"{path}: the file has no planning problem")
     pp = pps[0]
+    origin, recentre_note = _recentre(cr_scenario, problems, pp, config, path)
     init = pp.initial_state
     try:
         init_vals = [float(init.position[0]), float(init.position[1]), float(init.velocity),
@@ -355,8 +358,56 @@ def load_scenario(path: str, params: VehicleParams = BMW_320I, config: RoadConfi
     judge = CommonRoadJudge(cr_scenario, pp, params, boundary)
     if boundary.note:
         notes.append(boundary.note)
+    if recentre_note:
+        notes.insert(0, recentre_note)
     return Scenario(str(cr_scenario.scenario_id), path, dt, ego, goal, road, obstacles, judge, max_steps,
-                    tuple(notes), boundary)
+                    tuple(notes), boundary, origin)
+
+
+def _clean(exc: BaseException) -> str:
+    """``Type: message`` of an exception without Python object addresses (``<X object at 0x7f...>``)."""
+    import re
+
+    text = (str(exc).strip().splitlines() or [""])[0]
+    text = re.sub(r"<([\w.]+) object at 0x[0-9a-fA-F]+>", r"\1", text)
+    text = re.sub(r" at 0x[0-9a-fA-F]+", "", text)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _recentre(cr_scenario, problems, pp, config: RoadConfig, path: str) -> tuple[np.ndarray, str]:
+    """Translate the whole scenario (lanelets, obstacles, planning problems, goals) so that the
+    ego starts near the origin when its coordinates are beyond ``config.recentre_above``.
+
+    Far from the origin float64 loses the precision the planners need (at 1e12 m one ulp is
+    1.2e-4 m: MPC refinements fail and driven trajectories become infeasible). Returns the origin
+    (2,) [m] that was subtracted (global = local + origin) and a note, or zeros and "".
+    """
+    try:
+        p0 = np.asarray(pp.initial_state.position, dtype=float).reshape(2)
+    except (AttributeError, TypeError, ValueError):
+        return np.zeros(2), ""  # reported by the initial-state check
+    verts = [ll.center_vertices for ll in cr_scenario.lanelet_network.lanelets]
+    extent = max([float(np.abs(p0).max())] + [float(np.abs(v).max()) for v in verts if len(v)])
+    if not np.isfinite(extent):
+        raise ScenarioError(f"{path}: the map contains NaN or inf coordinates")
+    if extent <= config.recentre_above:
+        return np.zeros(2), ""
+    if np.abs(p0).max() > 1e15:
+        raise ScenarioError(f"{path}: coordinates around {np.abs(p0).max():.0e} m are beyond float precision "
+                            "(more than 1e15 m from the origin)")
+    origin = np.round(p0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cr_scenario.translate_rotate(-origin, 0.0)
+        problems.translate_rotate(-origin, 0.0)
+        net = cr_scenario.lanelet_network
+        if hasattr(net, "_buffered_polygons") and hasattr(net, "_create_strtree"):
+            # commonroad-io keeps the untranslated polygons in its lanelet search tree: rebuild it
+            # the way add_lanelet fills it
+            net._buffered_polygons = {ll.lanelet_id: ll.polygon.shapely_object for ll in net.lanelets}
+            net._create_strtree()
+    return origin, (f"re-centred: coordinates around {extent:.0e} m moved by ({-origin[0]:.0f}, {-origin[1]:.0f}) m "
+                    "for float precision; positions are relative to that origin")
 
 
 def _drop_ego_copies(cr_scenario, init, params: VehicleParams) -> list[str]:
@@ -425,7 +476,7 @@ def _road(cr_scenario, pp, goal: Goal, params: VehicleParams, cfg: RoadConfig, p
             raw = np.asarray(ref.reference_path, dtype=float)
             route_ids = list(getattr(ref, "lanelet_ids", []) or [])
         except Exception as exc:
-            raise ScenarioError(f"{path}: no route to the goal ({type(exc).__name__}: {exc})") from None
+            raise ScenarioError(f"{path}: no route to the goal ({_clean(exc)})") from None
     if raw.ndim != 2 or len(raw) < 2:
         raise ScenarioError(f"{path}: no route to the goal (empty reference path)")
     goal_shapes = _goal_shapes(pp)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -107,6 +107,8 @@ class Scenario:
     notes : what the adapter changed or noticed while loading (e.g. removed ego copies)
     boundary : the road boundary as the drivability checker builds it (planners may check their
         trajectories against it; None where a scenario is built without one)
+    origin : (2,) [m] what the loader subtracted from every coordinate of a scenario far from the
+        origin (global position = position + origin); zeros otherwise
     """
 
     scenario_id: str
@@ -120,3 +122,4 @@ class Scenario:
     max_steps: int
     notes: tuple[str, ...] = ()
     boundary: RoadBoundaryHooks | None = None
+    origin: np.ndarray = field(default_factory=lambda: np.zeros(2))
