@@ -49,7 +49,8 @@ def to_start_frame(q: np.ndarray) -> np.ndarray:
     """(N, 8) queries -> (N, 5) [v0, delta0, xf, yf, thetaf] with the goal in the start frame."""
     c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
     dx, dy = q[:, 5] - q[:, 0], q[:, 6] - q[:, 1]
-    return np.stack([q[:, 3], q[:, 4], c * dx + s * dy, -s * dx + c * dy, q[:, 7] - q[:, 2]], 1)
+    dth = np.angle(np.exp(1j * (q[:, 7] - q[:, 2])))  # wrapped to [-pi, pi]: thetaf + 2 pi is thetaf
+    return np.stack([q[:, 3], q[:, 4], c * dx + s * dy, -s * dx + c * dy, dth], 1)
 
 
 def from_start_frame(states: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -60,6 +61,41 @@ def from_start_frame(states: np.ndarray, q: np.ndarray) -> np.ndarray:
     states[..., 1] = q[:, 1:2] + s * x + c * y
     states[..., 4] += q[:, 2:3]
     return states
+
+
+OUTPUT_SPEED_TOL = 0.5
+"""Slack [m/s] on v_min / v_max of :func:`within_limits` (predictions are approximations)."""
+OUTPUT_STEERING_TOL = 0.05
+"""Slack [rad] on |delta| <= delta_max of :func:`within_limits`."""
+
+
+def within_limits(states: np.ndarray, params=None, speed_tol: float = OUTPUT_SPEED_TOL,
+                  steering_tol: float = OUTPUT_STEERING_TOL) -> np.ndarray:
+    """Which predicted trajectories respect the vehicle limits (a cheap check of the network output).
+
+    A query inside the training domain can still get an output that breaks the limits (the network
+    extrapolates badly near the domain's edges: |delta| of several rad, negative speeds); planners
+    must drop those.
+
+    Parameters
+    ----------
+    states : (N, T, 5) [x, y, v, delta, theta] [m, m, m/s, rad, rad]
+    params : VehicleParams (default BMW 320i)
+    speed_tol, steering_tol : slack on the speed bounds [m/s] and the steering bound [rad]
+
+    Returns
+    -------
+    (N,) bool: finite, ``v_min - speed_tol <= v <= v_max + speed_tol`` and
+    ``|delta| <= delta_max + steering_tol`` at every step
+    """
+    from riskplan.vehicle.params import BMW_320I
+
+    p = params or BMW_320I
+    v, delta = states[..., 2], states[..., 3]
+    ok = np.isfinite(states).all(axis=(-1, -2))
+    ok &= ((v >= p.v_min - speed_tol) & (v <= p.v_max + speed_tol)).all(-1)
+    ok &= (np.abs(delta) <= p.delta_max + steering_tol).all(-1)
+    return ok
 
 
 @dataclass
@@ -92,6 +128,7 @@ class MPRBFNModel:
         self._fused = (FusedPiecewiseMPRBFN(self.net) if isinstance(self.net, PiecewiseMPRBFN)
                        else FusedMPRBFN(self.net))
         self.last_in_domain: np.ndarray | None = None
+        self.last_within_limits: np.ndarray | None = None
 
     @property
     def n_steps(self) -> int:
@@ -117,13 +154,14 @@ class MPRBFNModel:
         out_of_domain : what to do with queries outside the training domain: "warn" (default;
             an :class:`OutOfDomainWarning` with their count, predictions still returned),
             "nan" (their rows are NaN), "raise" (ValueError) or "ignore" (mask only)
-        return_mask : also return the in-domain mask
+        return_mask : also return the validity mask: in the training domain AND the output within
+            the vehicle limits (:func:`within_limits`); planners drop the rest
 
         Returns
         -------
         (N, 31, 5) float64 [x, y, v, delta, theta] at t = 0, 0.1, ..., 3 s in the frame of ``q``
-        (and the (N,) bool in-domain mask if ``return_mask``); the mask of the last call is also
-        kept in :attr:`last_in_domain`.
+        (and the (N,) bool validity mask if ``return_mask``); the in-domain mask of the last call is
+        kept in :attr:`last_in_domain`, its limit check (return_mask only) in :attr:`last_within_limits`.
         """
         import torch
 
@@ -149,7 +187,10 @@ class MPRBFNModel:
             out = from_start_frame(out, q)
         if n_out and out_of_domain == "nan":
             out[~mask] = np.nan
-        return (out, mask) if return_mask else out
+        if return_mask:
+            self.last_within_limits = within_limits(out, self.domain.vehicle)
+            return out, mask & self.last_within_limits
+        return out
 
     def predict_start_frame_f32(self, qe):
         """Lean path for benchmarks: (N, 5) float32 torch tensor -> (N, 31, 5) float32 tensor."""
