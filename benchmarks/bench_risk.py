@@ -163,7 +163,7 @@ def main() -> None:
         note="prune_tol 1e-15 (the default before 2026-12-13)")
     row("exact, pruned + validate", "planning", lambda: collision_probability(*scene), ref=exact)
     row("Mahalanobis approx.", "planning", lambda: mahalanobis_probability(*scene, validate=False), ref=exact)
-    row("Gauss-Legendre 21 (published)", "planning",
+    row("Gauss-Legendre 21 (own re-implementation of the published quadrature)", "planning",
         lambda: gauss_legendre_probability(*scene, validate=False), ref=exact, reps=max(3, r // 2))
     near_frac = float((pr > 0).mean())
 
@@ -180,7 +180,7 @@ def main() -> None:
         lambda: collision_probability(*ns, validate=False), ref=exn)
     row("Mahalanobis approx.", "near pairs, sigma 0.3-1.5 m", lambda: mahalanobis_probability(*ns, validate=False),
         ref=exn)
-    row("Gauss-Legendre 21 (published)", "near pairs, sigma 0.3-1.5 m",
+    row("Gauss-Legendre 21 (own re-implementation of the published quadrature)", "near pairs, sigma 0.3-1.5 m",
         lambda: gauss_legendre_probability(*ns, validate=False), ref=exn)
     ns2 = near_scene(seed=2, sig_lo=0.05, sig_hi=0.2)
     exs = collision_probability(*ns2, validate=False, prune_tol=1e-15)
@@ -188,7 +188,7 @@ def main() -> None:
         lambda: collision_probability(*ns2, validate=False), ref=exs)
     row("Mahalanobis approx.", "near pairs, sigma 0.05-0.2 m",
         lambda: mahalanobis_probability(*ns2, validate=False), ref=exs)
-    row("Gauss-Legendre 21 (published)", "near pairs, sigma 0.05-0.2 m",
+    row("Gauss-Legendre 21 (own re-implementation of the published quadrature)", "near pairs, sigma 0.05-0.2 m",
         lambda: gauss_legendre_probability(*ns2, validate=False), ref=exs)
 
     info_after = machine()
