@@ -60,10 +60,11 @@ class ProcessPool:
     ``fork`` remains available (tests use it for planners registered only in the test process).
 
     Each worker exits within about a second when this process dies, even by ``kill -9``
-    (:func:`riskplan.runtime.die_with_parent`). A worker that dies (a crash in native code) breaks the pool: it is rebuilt and the tasks that
-    were in flight run again one at a time; a task whose worker dies while it runs alone fails with
-    ``BrokenProcessPool`` (its row says so) and the batch goes on. A task past ``kill_after`` is
-    failed with :class:`TaskKilled` and the workers are killed (the others in flight run again).
+    (:func:`riskplan.runtime.die_with_parent`). A worker that dies (a crash in native code) breaks
+    the pool: it is rebuilt and the tasks that were in flight run again one at a time; a task whose
+    worker dies while it runs alone fails with ``BrokenProcessPool`` (its row says so) and the batch
+    goes on. A task past ``kill_after`` is failed with :class:`TaskKilled` and the workers are killed
+    (the others in flight run again).
     """
 
     name = "process"

@@ -20,11 +20,11 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from riskplan.bench.table import TableError
     from riskplan.cli import UserError
     from riskplan.report.writer import write_report
-
-    from pathlib import Path
 
     d = Path(args.dir)
     if d.is_file():
