@@ -83,6 +83,8 @@ class ResultsTable:
         TableError (one line) for a file that is not UTF-8 text (binary), has no or another header
         (a foreign CSV or a table of another layout); the file is left untouched.
         """
+        if self.path.exists() and not self.path.is_file():
+            raise TableError(f"{self.path} is not a file; use another --out")
         if not self.exists() or self.path.stat().st_size == 0:
             return
         data = self.path.read_bytes()
@@ -112,9 +114,9 @@ class ResultsTable:
 
         Only a file that passes :meth:`check` is touched (TableError otherwise).
         """
+        self.check()
         if not self.exists():
             return 0
-        self.check()
         data = self.path.read_bytes()
         if not data or data.endswith(b"\n"):
             return 0

@@ -193,17 +193,25 @@ def verify_shard(path: str | Path, index: int, meta: dict) -> str | None:
     ``states`` (n, N + 1, 5), ``controls`` (n, N, 2), ``status`` / ``solver`` / ``iterations`` (n,)
     with ``n`` the data set's shard size and ``N`` its OCP's steps.
     """
+    arrays, why = _read_shard(path)
+    return why if arrays is None else _check_arrays(arrays, index, meta)
+
+
+def _read_shard(path: str | Path) -> tuple[dict | None, str | None]:
+    """Every array of :data:`SHARD_KEYS` from a shard file, or (None, why it cannot be read)."""
     import zipfile
 
-    path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with np.load(Path(path), allow_pickle=False) as z:
             missing = [k for k in SHARD_KEYS if k not in z.files]
             if missing:
-                return f"lacks {', '.join(missing)}"
-            arrays = {k: z[k] for k in SHARD_KEYS}
+                return None, f"lacks {', '.join(missing)}"
+            return {k: z[k] for k in SHARD_KEYS}, None
     except (OSError, EOFError, ValueError, zipfile.BadZipFile, KeyError) as exc:
-        return f"unreadable ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'truncated'})"
+        return None, f"unreadable ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'truncated'})"
+
+
+def _check_arrays(arrays: dict, index: int, meta: dict) -> str | None:
     stored = int(arrays["index"])
     if stored != index:
         return f"stores shard index {stored} (a copy of shard {stored}?)"
@@ -418,31 +426,31 @@ def load_dataset(data: str | Path, max_shards: int | None = None, dtype=np.float
     files = shard_files(data)
     if max_shards is not None:
         files = files[:max_shards]
-    for f in files:  # a corrupt or misplaced shard: one line, not a BadZipFile / EOFError traceback
-        why = verify_shard(f, int(f.stem.split("_")[1]), meta)
-        if why is not None:
-            raise DatasetError(f"{f} is not a valid shard ({why}); run `riskplan dataset generate` with the "
-                               "same settings again to recompute it, or delete it")
     qs, sts, cts, sh = [], [], [], []
     solves = kept = 0
     wall = cpu = 0.0
     xerr = []
     h = hashlib.sha256()
     for f in files:
-        with np.load(f, allow_pickle=False) as z:
-            ok = z["status"] == STATUS_OK
-            solves += len(ok)
-            kept += int(ok.sum())
-            wall += float(z["wall_s"])
-            cpu += float(z["cpu_s"])
-            xerr.append(z["xcheck_err"])
-            q, st = z["q"][ok], z["states"][ok]
-            h.update(np.ascontiguousarray(q).tobytes())
-            h.update(np.ascontiguousarray(st).tobytes())
-            qs.append(q)
-            sts.append(st.astype(dtype))
-            cts.append(z["controls"][ok].astype(dtype))
-            sh.append(np.full(int(ok.sum()), int(z["index"])))
+        z, why = _read_shard(f)
+        if z is not None:
+            why = _check_arrays(z, int(f.stem.split("_")[1]), meta)
+        if why is not None:  # a corrupt or misplaced shard: one line, not a BadZipFile / EOFError traceback
+            raise DatasetError(f"{f} is not a valid shard ({why}); run `riskplan dataset generate` with the "
+                               "same settings again to recompute it, or delete it")
+        ok = z["status"] == STATUS_OK
+        solves += len(ok)
+        kept += int(ok.sum())
+        wall += float(z["wall_s"])
+        cpu += float(z["cpu_s"])
+        xerr.append(z["xcheck_err"])
+        q, st = z["q"][ok], z["states"][ok]
+        h.update(np.ascontiguousarray(q).tobytes())
+        h.update(np.ascontiguousarray(st).tobytes())
+        qs.append(q)
+        sts.append(st.astype(dtype))
+        cts.append(z["controls"][ok].astype(dtype))
+        sh.append(np.full(int(ok.sum()), int(z["index"])))
     if not files:
         raise FileNotFoundError(f"no shard files in {data}")
     xe = np.concatenate(xerr) if xerr else np.zeros(0)

@@ -47,6 +47,11 @@ def test_out_that_is_a_file_is_one_line_exit_2(scen_dir, tmp_path, capsys):
     _one_line_exit_2(_bench(scen_dir, f), capsys, "is a file")
 
 
+def test_a_results_csv_that_is_a_folder_is_one_line_exit_2(scen_dir, tmp_path, capsys):
+    (tmp_path / "out" / "results.csv").mkdir(parents=True)
+    _one_line_exit_2(_bench(scen_dir, tmp_path / "out"), capsys, "is not a file")
+
+
 def test_a_second_bench_on_the_same_out_is_refused(scen_dir, tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()
