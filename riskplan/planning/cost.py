@@ -6,6 +6,7 @@ import numpy as np
 
 from riskplan.geometry import wrap_angle
 from riskplan.planning.config import CostWeights
+from riskplan.scenario.projection import road_frame
 from riskplan.vehicle.limits import available_acceleration
 from riskplan.vehicle.params import BMW_320I, VehicleParams
 
@@ -29,14 +30,21 @@ def cost_terms(states: np.ndarray, dt: float, road, p_coll: np.ndarray, weights:
     """
     w = weights
     x = states[:, 1:]
-    s, d = road.project(x[..., :2])
+    # fused (riskplan.scenario.projection.road_frame): projection of every state and of its
+    # footprint corners, reference profiles and lateral bounds in one compiled pass
+    front = params.rear_axle_to_center + 0.5 * params.length
+    rear = params.rear_axle_to_center - 0.5 * params.length
+    half = 0.5 * params.width
+    frame = road_frame(road, x, np.array([(front, half), (front, -half), (rear, half), (rear, -half)]),
+                       w.road_margin)
+    d = frame["d"]
     v = x[..., 2]
-    dv = v - road.velocity_at(s)
-    dth = wrap_angle(x[..., 4] - road.heading_at(s))
+    dv = v - frame["v_ref"]
+    dth = wrap_angle(x[..., 4] - frame["heading"])
     acc = np.diff(states[..., 2], axis=-1) / dt  # (C, N)
     a_bar = np.where(acc < 0, params.a_max, available_acceleration(states[:, :-1, 2], params))
     jerk = np.diff(acc, axis=-1) / dt
-    excess = road_excess(states, road, w.road_margin, params)
+    excess = frame["excess"]  # = road_excess(states, road, w.road_margin, params)
     terms = {
         "velocity": w.velocity * dt * np.sum(dv**2, -1) + w.velocity_terminal * dv[:, -1] ** 2,
         "acceleration": w.acceleration * dt * np.sum((acc / a_bar) ** 2, -1),

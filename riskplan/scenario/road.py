@@ -13,6 +13,9 @@ from scipy.spatial import cKDTree
 
 from riskplan.geometry import wrap_angle
 
+#: ``RoadModel.project`` calls with at least this many points use the grid index.
+GRID_MIN_POINTS = 64
+
 
 def resample_polyline(xy: np.ndarray, step: float) -> np.ndarray:
     """Resample a polyline (N, 2) [m] at a fixed arc-length ``step`` [m] (linear interpolation)."""
@@ -59,6 +62,7 @@ class RoadModel:
         object.__setattr__(self, "_tree", cKDTree(self.xy))
         object.__setattr__(self, "_cos", np.cos(self.theta))
         object.__setattr__(self, "_sin", np.sin(self.theta))
+        object.__setattr__(self, "_grid", None)
 
     @property
     def length(self) -> float:
@@ -71,6 +75,12 @@ class RoadModel:
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Curvilinear coordinates of global points.
 
+        The nearest path vertex (Euclidean) of each point, then the path linearised there. Batches
+        of :data:`GRID_MIN_POINTS` points or more find the vertex with an exact grid index
+        (:mod:`riskplan.scenario.projection`, built at the first such call; about 10 ns per point),
+        smaller ones and points farther than 25 m from the path with the KD-tree; both give the
+        same vertex (:meth:`project_kdtree` is the reference form, kept for the tests).
+
         Parameters
         ----------
         points : (..., 2) [m]
@@ -80,6 +90,33 @@ class RoadModel:
         s : (...) arc length of the closest path point [m] (clamped to the path)
         d : (...) signed lateral offset, positive to the left [m]
         """
+        points = np.asarray(points, dtype=float)
+        flat = points.reshape(-1, 2)
+        if len(flat) < GRID_MIN_POINTS:
+            return self.project_kdtree(points)
+        from riskplan.scenario import projection as P
+
+        flat = np.ascontiguousarray(flat)
+        idx, miss = self.grid_index().nearest(flat)
+        if miss:
+            out = idx < 0
+            idx[out] = self._tree.query(flat[out])[1]
+        s_out = np.empty(len(flat))
+        d = np.empty(len(flat))
+        P.linearise(flat, idx, self.xy, self._cos, self._sin, self.s, s_out, d)
+        return s_out.reshape(points.shape[:-1]), d.reshape(points.shape[:-1])
+
+    def grid_index(self):
+        """The exact nearest-vertex grid of the path (:class:`riskplan.scenario.projection.GridIndex`),
+        built at the first call (a few ms for a few hundred metres of path)."""
+        if self._grid is None:
+            from riskplan.scenario.projection import GridIndex
+
+            object.__setattr__(self, "_grid", GridIndex(self.xy))
+        return self._grid
+
+    def project_kdtree(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`project` with the nearest vertex from the KD-tree (the reference form)."""
         points = np.asarray(points, dtype=float)
         flat = points.reshape(-1, 2)
         _, idx = self._tree.query(flat)

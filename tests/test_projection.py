@@ -1,0 +1,158 @@
+"""The grid projection and the fused cost frame against their references (KD-tree, numpy)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from riskplan.scenario.road import GRID_MIN_POINTS, RoadModel, resample_polyline
+
+DEV = Path("/work/dev")
+CORNERS = np.array([(3.68, 0.805), (3.68, -0.805), (-0.83, 0.805), (-0.83, -0.805)])
+
+
+def _road_from(xy: np.ndarray, step: float = 0.5, bounds: tuple[float, float] = (3.0, 4.0)) -> RoadModel:
+    xy = resample_polyline(xy, step)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    th = np.unwrap(np.arctan2(np.gradient(xy[:, 1]), np.gradient(xy[:, 0])))
+    n = len(s)
+    rng = np.random.default_rng(n)
+    return RoadModel(s, xy, th, np.zeros(n), bounds[0] + rng.uniform(0, 1, n), bounds[1] + rng.uniform(0, 1, n),
+                     rng.uniform(5, 15, n), s[-1])
+
+
+def _synthetic_roads() -> dict[str, RoadModel]:
+    t = np.linspace(0, 1, 400)
+    return {
+        "straight": _road_from(np.array([[0.0, 0.0], [120.0, 30.0]])),
+        "circle": _road_from(np.stack([30 * np.cos(3 * np.pi * t), 30 * np.sin(3 * np.pi * t)], -1)),
+        # hairpin: the two legs 6 m apart, so distant path pieces compete for the same cells
+        "hairpin": _road_from(np.concatenate([np.stack([100 * t, 0 * t], -1),
+                                              np.stack([100 + 3 * np.sin(np.pi * t), 3 - 3 * np.cos(np.pi * t)], -1),
+                                              np.stack([100 - 100 * t, 6 + 0 * t], -1)])),
+        "zigzag": _road_from(np.array([[0, 0], [10, 8], [20, 0], [30, 8], [40, 0.0]]), step=0.25),
+    }
+
+
+def _points(road: RoadModel, rng, n: int = 20000) -> np.ndarray:
+    near = road.xy[rng.integers(0, len(road.s), n)] + rng.normal(0.0, 4.0, (n, 2))
+    lo, hi = road.xy.min(0) - 40.0, road.xy.max(0) + 40.0
+    far = rng.uniform(lo, hi, (n // 4, 2))           # some beyond the grid's margin (KD-tree)
+    # points on the grid lines and on the path's vertices themselves
+    g = road.grid_index()
+    grid = np.stack([g.x0 + g.g * rng.integers(0, g.nx, 500), g.y0 + g.g * rng.integers(0, g.ny, 500)], -1)
+    return np.concatenate([near, far, grid, road.xy])
+
+
+@pytest.mark.parametrize("name", ["straight", "circle", "hairpin", "zigzag"])
+def test_grid_projection_equals_kdtree_synthetic(name):
+    road = _synthetic_roads()[name]
+    pts = _points(road, np.random.default_rng(1))
+    s, d = road.project(pts)
+    s_ref, d_ref = road.project_kdtree(pts)
+    assert np.array_equal(s, s_ref) and np.array_equal(d, d_ref)
+    # shapes (..., 2) and the small-batch path
+    s2, d2 = road.project(pts[:300].reshape(3, 100, 2))
+    assert s2.shape == (3, 100) and np.array_equal(s2.ravel(), s_ref[:300])
+    s3, _ = road.project(pts[: GRID_MIN_POINTS - 1])
+    assert np.array_equal(s3, s_ref[: GRID_MIN_POINTS - 1])
+
+
+def test_grid_candidate_lists_are_supersets_of_the_nearest():
+    """Brute force over every vertex, for points spread over a few cells of the hairpin."""
+    road = _synthetic_roads()["hairpin"]
+    rng = np.random.default_rng(2)
+    pts = np.stack([rng.uniform(95, 106, 4000), rng.uniform(-4, 10, 4000)], -1)
+    idx, miss = road.grid_index().nearest(pts)
+    assert miss == 0
+    d2 = ((pts[:, None, :] - road.xy[None]) ** 2).sum(-1)
+    assert np.array_equal(d2[np.arange(len(pts)), idx], d2.min(1))
+
+
+def _real_roads() -> list[RoadModel]:
+    from riskplan.scenario import load_scenario
+
+    root = Path(__file__).resolve().parents[1] / "scenarios"
+    files = [root / "DEU_IV21-3_1_T-1.xml", root / "CHN_Qingdao-13_7_T-1.xml"]
+    if DEV.is_dir():
+        files += sorted(DEV.glob("*.xml"))[700:701]
+    return [load_scenario(str(f)).road for f in files]
+
+
+@pytest.fixture(scope="module")
+def real_roads():
+    return _real_roads()
+
+
+def test_grid_projection_equals_kdtree_real_maps(real_roads):
+    rng = np.random.default_rng(3)
+    for road in real_roads:
+        pts = _points(road, rng)
+        s, d = road.project(pts)
+        s_ref, d_ref = road.project_kdtree(pts)
+        assert np.array_equal(s, s_ref) and np.array_equal(d, d_ref)
+
+
+def _numpy_frame(road: RoadModel, states: np.ndarray, margin: float) -> dict[str, np.ndarray]:
+    """The numpy form that riskplan.planning.cost used before the fused frame (KD-tree)."""
+    s, d = road.project_kdtree(states[..., :2])
+    th = states[..., 4]
+    c, sn = np.cos(th), np.sin(th)
+    cp = np.stack([states[..., :2] + np.stack([lon * c - lat * sn, lon * sn + lat * c], -1) for lon, lat in CORNERS])
+    s_c, d_c = road.project_kdtree(cp)
+    lo, hi = road.lateral_bounds(s_c, margin=margin)
+    excess = (np.maximum(lo - d_c, 0.0) + np.maximum(d_c - hi, 0.0)).max(axis=0)
+    return dict(s=s, d=d, v_ref=road.velocity_at(s), heading=road.heading_at(s), excess=excess)
+
+
+def _states(road: RoadModel, rng, c: int = 300, n: int = 30) -> np.ndarray:
+    i0 = rng.integers(0, len(road.s), c)
+    v = rng.uniform(0, 20, c)
+    k = rng.uniform(-0.05, 0.05, c)
+    th0 = road.theta[i0] + rng.normal(0, 0.3, c)
+    t = np.arange(1, n + 1) * 0.1
+    hd = th0[:, None] + k[:, None] * v[:, None] * t
+    x = road.xy[i0, 0][:, None] + np.cumsum(v[:, None] * 0.1 * np.cos(hd), 1) + rng.normal(0, 2, (c, 1))
+    y = road.xy[i0, 1][:, None] + np.cumsum(v[:, None] * 0.1 * np.sin(hd), 1) + rng.normal(0, 2, (c, 1))
+    return np.stack([x, y, np.broadcast_to(v[:, None], x.shape), 0 * x, hd], -1)
+
+
+def test_road_frame_matches_the_numpy_form(real_roads):
+    from riskplan.scenario.projection import road_frame
+
+    rng = np.random.default_rng(4)
+    roads = list(_synthetic_roads().values()) + real_roads
+    for road in roads:
+        st = _states(road, rng)
+        got = road_frame(road, st, CORNERS, 0.1)
+        ref = _numpy_frame(road, st, 0.1)
+        for k in ref:
+            assert got[k].shape == st.shape[:-1]
+            np.testing.assert_allclose(got[k], ref[k], rtol=0, atol=1e-9, err_msg=k)
+        # states far off the path take the numpy fallback for just those rows
+        st[:5, :, :2] += 500.0
+        got = road_frame(road, st, CORNERS, 0.1)
+        ref = _numpy_frame(road, st, 0.1)
+        for k in ref:
+            np.testing.assert_allclose(got[k], ref[k], rtol=0, atol=1e-9, err_msg=k)
+
+
+def test_cost_terms_use_the_frame(real_roads):
+    """cost_terms with the fused frame: path and velocity terms and the off-road flag as from the
+    numpy form (KD-tree projection, np.interp, road_excess)."""
+    from riskplan.planning.config import CostWeights
+    from riskplan.planning.cost import cost_terms, road_excess
+
+    road, w, dt = real_roads[0], CostWeights(), 0.1
+    st = _states(road, np.random.default_rng(5), c=50)
+    st = np.concatenate([st[:, :1], st], 1)  # (C, N + 1, 5)
+    terms = cost_terms(st, dt, road, np.zeros(len(st)), w)
+    s, d = road.project_kdtree(st[:, 1:, :2])
+    dv = st[:, 1:, 2] - road.velocity_at(s)
+    np.testing.assert_allclose(terms["path"], w.path * dt * np.sum(d**2, -1) + w.path_terminal * d[:, -1] ** 2,
+                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(terms["velocity"], w.velocity * dt * np.sum(dv**2, -1)
+                               + w.velocity_terminal * dv[:, -1] ** 2, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(terms["off_road"], road_excess(st, road, w.road_margin).max(-1) > 0.0)
