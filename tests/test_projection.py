@@ -71,28 +71,39 @@ def test_grid_candidate_lists_are_supersets_of_the_nearest():
     assert np.array_equal(d2[np.arange(len(pts)), idx], d2.min(1))
 
 
-def _real_roads() -> list[RoadModel]:
+def _real_roads(files) -> list[RoadModel]:
     from riskplan.scenario import load_scenario
 
-    root = Path(__file__).resolve().parents[1] / "scenarios"
-    files = [root / "DEU_IV21-3_1_T-1.xml", root / "CHN_Qingdao-13_7_T-1.xml"]
-    if DEV.is_dir():
-        files += sorted(DEV.glob("*.xml"))[700:701]
     return [load_scenario(str(f)).road for f in files]
+
+
+ROOT = Path(__file__).resolve().parents[1] / "scenarios"
 
 
 @pytest.fixture(scope="module")
 def real_roads():
-    return _real_roads()
+    return _real_roads([ROOT / "DEU_IV21-3_1_T-1.xml"])
 
 
-def test_grid_projection_equals_kdtree_real_maps(real_roads):
-    rng = np.random.default_rng(3)
-    for road in real_roads:
+def _check_projection(roads, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    for road in roads:
         pts = _points(road, rng)
         s, d = road.project(pts)
         s_ref, d_ref = road.project_kdtree(pts)
         assert np.array_equal(s, s_ref) and np.array_equal(d, d_ref)
+
+
+def test_grid_projection_equals_kdtree_real_map(real_roads):
+    _check_projection(real_roads, 3)
+
+
+@pytest.mark.slow
+def test_grid_projection_equals_kdtree_all_shipped_and_dev_maps():
+    files = sorted(ROOT.glob("*.xml"))
+    if DEV.is_dir():
+        files += sorted(DEV.glob("*.xml"))[::150]
+    _check_projection(_real_roads(files), 6)
 
 
 def _numpy_frame(road: RoadModel, states: np.ndarray, margin: float) -> dict[str, np.ndarray]:

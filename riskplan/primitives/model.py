@@ -9,8 +9,10 @@ generation statistics) and the held-out metrics.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -30,6 +32,43 @@ class OutOfDomainWarning(UserWarning):
 def default_checkpoint_path() -> Path:
     """Path of the checkpoint shipped with the package."""
     return Path(str(resources.files("riskplan") / "data" / DEFAULT_CHECKPOINT))
+
+
+#: Default torch threads of :meth:`MPRBFNModel.predict`: one. A batch of a few thousand queries is
+#: too small to gain from a second thread, and with OpenMP's spinning threads on a busy machine
+#: two threads were up to 15x slower than one (2000 queries: 574 ms vs 37 ms, issue 14).
+DEFAULT_THREADS = 1
+
+
+@contextlib.contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with ``torch.set_num_threads(n)`` and restore the previous count after it.
+
+    ``None`` leaves torch's setting alone. Nothing is called when the count is already ``n`` (the
+    planner sets one thread for its process), so the guard costs a ``get_num_threads`` call.
+    """
+    import torch
+
+    if n is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    if before == n:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def _check_threads(threads: int | None) -> int | None:
+    if threads is None:
+        return None
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ValueError(f"threads: expected a positive integer or None, got {threads!r}")
+    return int(threads)
 
 
 def _validate_q(q) -> np.ndarray:
@@ -80,9 +119,11 @@ class MPRBFNModel:
     domain : Domain  the training domain (stored in the checkpoint)
     meta : dict  everything else the checkpoint holds (data set, metrics, training)
     last_in_domain : ndarray of bool or None  mask of the last :meth:`predict` call
+    threads : int or None  torch threads of every :meth:`predict` call (default 1): set for the
+        call and restored after it (:func:`torch_threads`); None uses whatever torch is set to
     """
 
-    def __init__(self, net, domain: Domain, meta: dict) -> None:
+    def __init__(self, net, domain: Domain, meta: dict, threads: int | None = DEFAULT_THREADS) -> None:
         from riskplan.primitives.network import FusedMPRBFN
         from riskplan.primitives.piecewise import FusedPiecewiseMPRBFN, PiecewiseMPRBFN
 
@@ -92,6 +133,7 @@ class MPRBFNModel:
         self._fused = (FusedPiecewiseMPRBFN(self.net) if isinstance(self.net, PiecewiseMPRBFN)
                        else FusedMPRBFN(self.net))
         self.last_in_domain: np.ndarray | None = None
+        self.threads = _check_threads(threads)
 
     @property
     def n_steps(self) -> int:
@@ -124,6 +166,12 @@ class MPRBFNModel:
         (N, 31, 5) float64 [x, y, v, delta, theta] at t = 0, 0.1, ..., 3 s in the frame of ``q``
         (and the (N,) bool in-domain mask if ``return_mask``); the mask of the last call is also
         kept in :attr:`last_in_domain`.
+
+        Notes
+        -----
+        Runs on :attr:`threads` torch threads (default 1, chosen at :func:`load_model`), whatever
+        the process's torch setting, which is restored afterwards. 2000 queries take about 13 ms
+        on one core of this project's machines (BENCHMARKS.md).
         """
         import torch
 
@@ -141,7 +189,7 @@ class MPRBFNModel:
                 raise ValueError(msg)
             if out_of_domain == "warn":
                 warnings.warn(msg, OutOfDomainWarning, stacklevel=2)
-        with torch.inference_mode():
+        with torch_threads(self.threads), torch.inference_mode():
             sm = self._fused.state_major(torch.from_numpy(qe.astype(np.float32))).numpy()
         out = np.empty((len(q), sm.shape[2], sm.shape[1]))
         out[...] = sm.transpose(0, 2, 1)  # float32 -> float64 in the same pass
@@ -152,10 +200,11 @@ class MPRBFNModel:
         return (out, mask) if return_mask else out
 
     def predict_start_frame_f32(self, qe):
-        """Lean path for benchmarks: (N, 5) float32 torch tensor -> (N, 31, 5) float32 tensor."""
+        """Lean path for benchmarks: (N, 5) float32 torch tensor -> (N, 31, 5) float32 tensor
+        (on :attr:`threads` torch threads, as :meth:`predict`)."""
         import torch
 
-        with torch.inference_mode():
+        with torch_threads(self.threads), torch.inference_mode():
             return self._fused(qe)
 
 
@@ -180,13 +229,26 @@ def save_checkpoint(path: str | Path, net, domain: Domain, meta: dict) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def load_model(path: str | Path | None = None) -> MPRBFNModel:
+def load_model(path: str | Path | None = None, threads: int | None = DEFAULT_THREADS) -> MPRBFNModel:
     """Load an MP-RBFN checkpoint (default: the one shipped in ``riskplan/data``).
+
+    Parameters
+    ----------
+    path : checkpoint file; None: the shipped one
+    threads : torch threads of each :meth:`MPRBFNModel.predict` call (default 1). The count is set
+        for the call and the previous one restored after it, so the model never runs on torch's
+        default (all cores) by accident and leaves the rest of the process alone; ``None`` uses
+        the process's setting as it is.
 
     Returns
     -------
     MPRBFNModel
+
+    Raises
+    ------
+    ValueError  for a bad ``threads`` or a file that is not an MP-RBFN checkpoint
     """
+    threads = _check_threads(threads)
     import torch
 
     from riskplan.primitives.network import MPRBFN, NetworkConfig
@@ -203,7 +265,7 @@ def load_model(path: str | Path | None = None) -> MPRBFNModel:
     net = MPRBFN(cfg) if pw is None else PiecewiseMPRBFN(cfg, PiecewiseConfig.from_dict(pw))
     net.load_state_dict(blob["state_dict"])
     meta = {k: v for k, v in blob.items() if k not in ("state_dict",)}
-    return MPRBFNModel(net, Domain.from_dict(blob["domain"]), meta)
+    return MPRBFNModel(net, Domain.from_dict(blob["domain"]), meta, threads=threads)
 
 
 def trajectory_errors(pred: np.ndarray, ref: np.ndarray) -> dict[str, np.ndarray]:

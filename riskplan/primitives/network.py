@@ -35,6 +35,9 @@ EXP_FLOOR = 80.0
 """Kernel arguments are clamped at -80 (exp(-80) ~ 2e-35) so that float32 never computes
 denormal numbers, which are ten times slower on x86."""
 N_STATE = 5
+INFERENCE_BLOCK = 256
+"""Queries per block in :meth:`FusedMPRBFN.residual_into`: 256 x 2048 float32 activations are
+2 MB, the L2 cache of one core here."""
 LOSS_WEIGHTS = (0.5, 0.5, 1.0, 1.0, 100.0)
 """Weights of the per-state MSE in [x, y, v, delta, theta] order: the reference's
 ``MSE(x, y) + MSE(v) + MSE(delta) + 100 MSE(theta)`` (MSE(x, y) averages x and y)."""
@@ -242,12 +245,21 @@ class FusedMPRBFN:
 
     def residual_into(self, qe: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
         """Network part of (B, 5) float32 queries written into ``out`` (B, 5 (N + 1)) float32,
-        state-major, in physical units (no baseline); returns ``out``."""
-        r = torch.addmm(self.a, qe, self.A)
-        r.square_().neg_().clamp_(min=-EXP_FLOOR).exp_()
-        if self.U is not None:
-            r = r @ self.U
-        return torch.addmm(self.b, r, self.W, out=out)
+        state-major, in physical units (no baseline); returns ``out``.
+
+        Blocks of :data:`INFERENCE_BLOCK` queries at a time, so that the (block, K) kernel
+        activations stay in the core's L2 cache between the affine map, the four elementwise
+        passes and the output products (for 2000 queries the whole (B, K) array is 16 MB). The
+        rows are independent, so the result is the same as in one block.
+        """
+        for a in range(0, len(qe), INFERENCE_BLOCK):
+            q = qe[a:a + INFERENCE_BLOCK]
+            r = torch.addmm(self.a, q, self.A)
+            r.square_().neg_().clamp_(min=-EXP_FLOOR).exp_()
+            if self.U is not None:
+                r = r @ self.U
+            torch.addmm(self.b, r, self.W, out=out[a:a + INFERENCE_BLOCK])
+        return out
 
     def add_baseline(self, qe: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
         """Add the Hermite baseline of ``qe`` (B, 5) to ``out`` (B, 5, N + 1) in place."""
