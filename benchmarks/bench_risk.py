@@ -83,6 +83,85 @@ def near_scene(n: int = 60000, seed: int = 1, sig_lo: float = 0.3, sig_hi: float
             0.5 * cov, OBS_SIZE)
 
 
+def wide_scene(n: int = 60000, seed: int = 3, sig_lo: float = 0.5, sig_hi: float = 1.5):
+    """Wide uncertainty, as under a real predictor: every pair close, both vehicles uncertain.
+
+    Per vehicle an independent standard deviation sigma in [0.5, 1.5] m (log-uniform) along its
+    heading and 0.4-1 sigma across it, so the relative covariance has sigma up to ~2.1 m; centre
+    distance 0-10 m (uniform), random headings. No pair is prunable at the default budget.
+    """
+    rng = np.random.default_rng(seed)
+
+    def cov(hd):
+        s1 = np.exp(rng.uniform(np.log(sig_lo), np.log(sig_hi), n))
+        s2 = s1 * rng.uniform(0.4, 1.0, n)
+        c, s = np.cos(hd), np.sin(hd)
+        out = np.empty((n, 2, 2))
+        out[:, 0, 0] = (s1 * c) ** 2 + (s2 * s) ** 2
+        out[:, 1, 1] = (s1 * s) ** 2 + (s2 * c) ** 2
+        out[:, 0, 1] = out[:, 1, 0] = (s1**2 - s2**2) * c * s
+        return out
+
+    ehd = rng.uniform(-np.pi, np.pi, n)
+    ohd = rng.uniform(-np.pi, np.pi, n)
+    ang = rng.uniform(-np.pi, np.pi, n)
+    d = rng.uniform(0.0, 10.0, n)
+    oxy = d[:, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+    return (np.zeros((n, 2)), ehd, cov(ehd), EGO_SIZE, oxy, ohd, cov(ohd), OBS_SIZE)
+
+
+def numpy_closed_form(exy, ehd, ecov, esize, oxy, ohd, ocov, osize):
+    """The same closed form in plain numpy + ``scipy.special.owens_t`` (the comparison baseline).
+
+    Flat batches (n, ...) of rectangles: Minkowski sum of the two rotated rectangles by merging
+    their edge vectors in angle order, whitening with the Cholesky factor of ``ecov + ocov``, then
+    the triangle-fan formula ``P = w - sum_k sgn(h_k) [T(h_k, tb_k / h_k) - T(h_k, ta_k / h_k)]``
+    (``w`` = 1 if the origin is inside), clipped to [0, 1]. No pruning, no error budget.
+    """
+    from scipy.special import owens_t
+
+    n = len(exy)
+
+    def rect(size, hd):
+        h = 0.5 * np.asarray(size, dtype=float)
+        body = np.array([[-h[0], -h[1]], [h[0], -h[1]], [h[0], h[1]], [-h[0], h[1]]])   # CCW
+        c, s = np.cos(hd)[:, None], np.sin(hd)[:, None]
+        return np.stack([c * body[:, 0] - s * body[:, 1], s * body[:, 0] + c * body[:, 1]], -1)
+
+    a = rect(esize, ehd)
+    b = -rect(osize, ohd)                         # -B, still CCW
+    edges = np.concatenate([np.roll(a, -1, 1) - a, np.roll(b, -1, 1) - b], 1)      # (n, 8, 2)
+    ang = np.mod(np.arctan2(edges[..., 1], edges[..., 0]), 2 * np.pi)
+    order = np.argsort(ang, axis=1)
+    edges = np.take_along_axis(edges, order[..., None], 1)
+
+    def lowest(p):
+        key = p[..., 1] * 1e6 + p[..., 0]           # lowest y, then lowest x
+        return np.take_along_axis(p, np.argmin(key, 1)[:, None, None], 1)[:, 0]
+
+    start = lowest(a) + lowest(b)
+    verts = start[:, None] + np.concatenate([np.zeros((n, 1, 2)), np.cumsum(edges[:, :-1], 1)], 1)
+    mu = np.asarray(oxy, dtype=float) - np.asarray(exy, dtype=float)
+    S = np.asarray(ecov, dtype=float) + np.asarray(ocov, dtype=float)
+    l11 = np.sqrt(S[:, 0, 0])
+    l21 = S[:, 1, 0] / l11
+    l22 = np.sqrt(np.maximum(S[:, 1, 1] - l21**2, 1e-300))
+    zx = (verts[..., 0] - mu[:, None, 0]) / l11[:, None]
+    zy = (verts[..., 1] - mu[:, None, 1] - l21[:, None] * zx) / l22[:, None]
+    ax, ay = zx, zy
+    bx, by = np.roll(zx, -1, 1), np.roll(zy, -1, 1)
+    dx, dy = bx - ax, by - ay
+    ll = np.maximum(np.hypot(dx, dy), 1e-300)
+    hs = (ax * by - ay * bx) / ll
+    ta = (ax * dx + ay * dy) / ll
+    tb = (bx * dx + by * dy) / ll
+    h = np.maximum(np.abs(hs), 1e-300)
+    dterm = owens_t(h, tb / h) - owens_t(h, ta / h)
+    inside = (hs > 0).all(1)
+    p = inside.astype(float) - np.sum(np.sign(hs) * dterm, 1)
+    return np.clip(p, 0.0, 1.0)
+
+
 def timed(fn, repeats: int, clock=time.thread_time):
     fn()  # warm-up (numba compile / cache load)
     wall, cpu = [], []
@@ -191,6 +270,17 @@ def main() -> None:
     row("Gauss-Legendre 21 (published)", "near pairs, sigma 0.05-0.2 m",
         lambda: gauss_legendre_probability(*ns2, validate=False), ref=exs)
 
+    wsc = wide_scene()
+    exw = collision_probability(*wsc, validate=False, prune_tol=1e-15)
+    row("exact (default budget)", "wide, sigma 0.5-1.5 m each", lambda: collision_probability(*wsc, validate=False),
+        ref=exw)
+    row("exact, precise rules", "wide, sigma 0.5-1.5 m each",
+        lambda: collision_probability(*wsc, validate=False, prune_tol=1e-15), ref=exw)
+    row("numpy + scipy.special.owens_t", "wide, sigma 0.5-1.5 m each", lambda: numpy_closed_form(*wsc), ref=exw,
+        reps=max(3, r // 2), note="plain closed form (baseline)")
+    wide_k = "exact (default budget) / wide, sigma 0.5-1.5 m each"
+    wide_np = "numpy + scipy.special.owens_t / wide, sigma 0.5-1.5 m each"
+
     info_after = machine()
     date = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     lines = [
@@ -235,6 +325,10 @@ def main() -> None:
         "computes each exp(-x^2/2) of an edge once and shares it between the Owen's T rules and the tails "
         "(a Mills-ratio polynomial instead of erfc), and calls exp straight from the C library "
         f"(riskplan.risk.libm_exp: {libm_exp.SOURCE}).",
+        f"- wide uncertainty (both vehicles sigma 0.5-1.5 m, all pairs within 10 m, as under a real predictor): "
+        f"{60000 / cpu_of[wide_k]:.3g} pair evaluations / s on one core (issue 14 floor 1e6), "
+        f"{cpu_of[wide_np] / cpu_of[wide_k]:.2f}x the plain numpy + scipy.special.owens_t closed form of the same "
+        "batch in the same run (floor 5x).",
         "- In 'raw' mode every pair gets its Minkowski sum, Cholesky factor and all edges; only edge terms "
         "below the budget's edge cut are skipped (1e-12/64 by default, 1e-18 with the precise rules).",
         "",
