@@ -31,14 +31,16 @@ def _median_time(fn, repeats: int) -> float:
     return float(np.median(ts))
 
 
-def bench_inference(model, repeats: int, sizes=(1, 10, 100, 500, 1000, 2000, 5000, 10000)) -> list[dict]:
+def bench_inference(model, repeats: int, sizes=(1, 10, 100, 500, 1000, 2000, 5000, 10000),
+                    set_threads: bool = True) -> list[dict]:
     import warnings
 
     import torch
 
     from riskplan.primitives.model import to_start_frame
 
-    torch.set_num_threads(1)
+    if set_threads:
+        torch.set_num_threads(1)
     rng = np.random.default_rng(0)
     rows = []
     for n in sizes:
@@ -96,6 +98,10 @@ def main() -> None:
     ap.add_argument("--ocp", type=int, default=200, help="OCP solves per solver (0: skip)")
     ap.add_argument("--repeats", type=int, default=50)
     ap.add_argument("--json", default=None, help="also write the raw results here")
+    ap.add_argument("--default-threads", action="store_true",
+                    help="leave torch's thread count as a user's process has it (no set_num_threads(1)): "
+                         "times what load_model() chooses")
+    ap.add_argument("--sizes", default="1,10,100,500,1000,2000,5000,10000", help="batch sizes")
     args = ap.parse_args()
 
     from riskplan.primitives.model import load_model
@@ -104,8 +110,14 @@ def main() -> None:
     meta = model.meta
     print(f"# MP-RBFN benchmarks\n\nmachine: {platform.processor() or platform.machine()}, "
           f"{platform.system()}; date {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n")
-    rows = bench_inference(model, args.repeats)
-    print("## Inference, one CPU core (torch.set_num_threads(1)), median of repeats\n")
+    import torch
+
+    sizes = tuple(int(x) for x in args.sizes.split(","))
+    rows = bench_inference(model, args.repeats, sizes, set_threads=not args.default_threads)
+    how = ("torch's default threads in the process, " + f"{torch.get_num_threads()} now; the model's setting: "
+           f"threads={getattr(model, 'threads', 'n/a (torch default)')}" if args.default_threads
+           else "one CPU core (torch.set_num_threads(1))")
+    print(f"## Inference, {how}, median of repeats\n")
     print("| batch | predict() [ms] | lean float32 path [ms] | predict per query [us] | GFLOP | "
           "lean GFLOP/s |")
     print("|---:|---:|---:|---:|---:|---:|")

@@ -195,6 +195,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "risk.md")
+    ap.add_argument("--wide-only", action="store_true",
+                    help="only the wide-uncertainty rows (printed, risk.md is not written)")
     args = ap.parse_args()
     info_before = machine()
     r = args.repeats
@@ -217,59 +219,65 @@ def main() -> None:
         rows.append(f"| {name} | {batch} | {n} | {1e3 * wall:.1f} | {1e3 * cpu:.1f} | {n / cpu:.3g} | {err} | {note} |")
         return out
 
-    scene = planning_scene()
-    # precise reference first (single-threaded, not timed against the others), then the threaded
-    # row while the process may still use every CPU, then pin to one CPU
-    exact = collision_probability(*scene, prune=False, validate=False, prune_tol=1e-15)
-    n_cpu = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    thr = max(2, n_cpu)
-    row(f"exact, pruned, {thr} threads", "planning",
-        lambda: collision_probability(*scene, validate=False, threads=thr), ref=exact,
-        note=f"CPU = process time of all {thr} threads", clock=time.process_time)
-    try:
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
-    except (AttributeError, OSError):
-        pass
-    row("exact, raw, precise rules", "planning",
-        lambda: collision_probability(*scene, prune=False, validate=False, prune_tol=1e-15), ref=exact,
-        note="prune_tol 1e-15 (reference of the errors)")
-    row("exact, raw (every pair)", "planning", lambda: collision_probability(*scene, prune=False, validate=False),
-        ref=exact, note="default budget 1e-12")
-    pr = row("exact, pruned (default)", "planning", lambda: collision_probability(*scene, validate=False),
-             ref=exact, note="budget 1e-12: bound < 1e-12 -> 0")
-    row("exact, pruned, precise rules", "planning",
-        lambda: collision_probability(*scene, validate=False, prune_tol=1e-15), ref=exact,
-        note="prune_tol 1e-15 (the default before 2026-12-13)")
-    row("exact, pruned + validate", "planning", lambda: collision_probability(*scene), ref=exact)
-    row("Mahalanobis approx.", "planning", lambda: mahalanobis_probability(*scene, validate=False), ref=exact)
-    row("Gauss-Legendre 21 (published)", "planning",
-        lambda: gauss_legendre_probability(*scene, validate=False), ref=exact, reps=max(3, r // 2))
-    near_frac = float((pr > 0).mean())
+    if not args.wide_only:
+        scene = planning_scene()
+        # precise reference first (single-threaded, not timed against the others), then the threaded
+        # row while the process may still use every CPU, then pin to one CPU
+        exact = collision_probability(*scene, prune=False, validate=False, prune_tol=1e-15)
+        n_cpu = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        thr = max(2, n_cpu)
+        row(f"exact, pruned, {thr} threads", "planning",
+            lambda: collision_probability(*scene, validate=False, threads=thr), ref=exact,
+            note=f"CPU = process time of all {thr} threads", clock=time.process_time)
+        try:
+            os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
+        except (AttributeError, OSError):
+            pass
+        row("exact, raw, precise rules", "planning",
+            lambda: collision_probability(*scene, prune=False, validate=False, prune_tol=1e-15), ref=exact,
+            note="prune_tol 1e-15 (reference of the errors)")
+        row("exact, raw (every pair)", "planning", lambda: collision_probability(*scene, prune=False, validate=False),
+            ref=exact, note="default budget 1e-12")
+        pr = row("exact, pruned (default)", "planning", lambda: collision_probability(*scene, validate=False),
+                 ref=exact, note="budget 1e-12: bound < 1e-12 -> 0")
+        row("exact, pruned, precise rules", "planning",
+            lambda: collision_probability(*scene, validate=False, prune_tol=1e-15), ref=exact,
+            note="prune_tol 1e-15 (the default before 2026-12-13)")
+        row("exact, pruned + validate", "planning", lambda: collision_probability(*scene), ref=exact)
+        row("Mahalanobis approx.", "planning", lambda: mahalanobis_probability(*scene, validate=False), ref=exact)
+        row("Gauss-Legendre 21 (published)", "planning",
+            lambda: gauss_legendre_probability(*scene, validate=False), ref=exact, reps=max(3, r // 2))
+        near_frac = float((pr > 0).mean())
 
-    scene2 = planning_scene(obs_var_max=0.5)
-    ex2 = row("exact, raw, precise rules", "planning, obs cov <= 0.5 m^2",
-              lambda: collision_probability(*scene2, prune=False, validate=False, prune_tol=1e-15))
-    pr2 = row("exact, pruned", "planning, obs cov <= 0.5 m^2",
-              lambda: collision_probability(*scene2, validate=False), ref=ex2)
-    near_frac2 = float((pr2 > 0).mean())
+        scene2 = planning_scene(obs_var_max=0.5)
+        ex2 = row("exact, raw, precise rules", "planning, obs cov <= 0.5 m^2",
+                  lambda: collision_probability(*scene2, prune=False, validate=False, prune_tol=1e-15))
+        pr2 = row("exact, pruned", "planning, obs cov <= 0.5 m^2",
+                  lambda: collision_probability(*scene2, validate=False), ref=ex2)
+        near_frac2 = float((pr2 > 0).mean())
 
-    ns = near_scene()
-    exn = collision_probability(*ns, validate=False, prune_tol=1e-15)
-    row("exact (no pair prunable)", "near pairs, sigma 0.3-1.5 m",
-        lambda: collision_probability(*ns, validate=False), ref=exn)
-    row("Mahalanobis approx.", "near pairs, sigma 0.3-1.5 m", lambda: mahalanobis_probability(*ns, validate=False),
-        ref=exn)
-    row("Gauss-Legendre 21 (published)", "near pairs, sigma 0.3-1.5 m",
-        lambda: gauss_legendre_probability(*ns, validate=False), ref=exn)
-    ns2 = near_scene(seed=2, sig_lo=0.05, sig_hi=0.2)
-    exs = collision_probability(*ns2, validate=False, prune_tol=1e-15)
-    row("exact (no pair prunable)", "near pairs, sigma 0.05-0.2 m",
-        lambda: collision_probability(*ns2, validate=False), ref=exs)
-    row("Mahalanobis approx.", "near pairs, sigma 0.05-0.2 m",
-        lambda: mahalanobis_probability(*ns2, validate=False), ref=exs)
-    row("Gauss-Legendre 21 (published)", "near pairs, sigma 0.05-0.2 m",
-        lambda: gauss_legendre_probability(*ns2, validate=False), ref=exs)
+        ns = near_scene()
+        exn = collision_probability(*ns, validate=False, prune_tol=1e-15)
+        row("exact (no pair prunable)", "near pairs, sigma 0.3-1.5 m",
+            lambda: collision_probability(*ns, validate=False), ref=exn)
+        row("Mahalanobis approx.", "near pairs, sigma 0.3-1.5 m", lambda: mahalanobis_probability(*ns, validate=False),
+            ref=exn)
+        row("Gauss-Legendre 21 (published)", "near pairs, sigma 0.3-1.5 m",
+            lambda: gauss_legendre_probability(*ns, validate=False), ref=exn)
+        ns2 = near_scene(seed=2, sig_lo=0.05, sig_hi=0.2)
+        exs = collision_probability(*ns2, validate=False, prune_tol=1e-15)
+        row("exact (no pair prunable)", "near pairs, sigma 0.05-0.2 m",
+            lambda: collision_probability(*ns2, validate=False), ref=exs)
+        row("Mahalanobis approx.", "near pairs, sigma 0.05-0.2 m",
+            lambda: mahalanobis_probability(*ns2, validate=False), ref=exs)
+        row("Gauss-Legendre 21 (published)", "near pairs, sigma 0.05-0.2 m",
+            lambda: gauss_legendre_probability(*ns2, validate=False), ref=exs)
 
+    if args.wide_only:
+        try:
+            os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
+        except (AttributeError, OSError):
+            pass
     wsc = wide_scene()
     exw = collision_probability(*wsc, validate=False, prune_tol=1e-15)
     row("exact (default budget)", "wide, sigma 0.5-1.5 m each", lambda: collision_probability(*wsc, validate=False),
@@ -280,6 +288,11 @@ def main() -> None:
         reps=max(3, r // 2), note="plain closed form (baseline)")
     wide_k = "exact (default budget) / wide, sigma 0.5-1.5 m each"
     wide_np = "numpy + scipy.special.owens_t / wide, sigma 0.5-1.5 m each"
+
+    if args.wide_only:
+        print(f"{info_before['uptime']}\n" + "\n".join(rows))
+        print(f"{60000 / cpu_of[wide_k]:.3g} pairs/s; {cpu_of[wide_np] / cpu_of[wide_k]:.2f}x numpy + scipy")
+        return
 
     info_after = machine()
     date = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
