@@ -195,12 +195,15 @@ class GridIndex:
 
 
 @nb.njit(cache=True)
-def _frame_kernel(states: np.ndarray, corners: np.ndarray, margin: float, x0: float, y0: float,
+def _frame_kernel(states: np.ndarray, cos_th: np.ndarray, sin_th: np.ndarray, corners: np.ndarray,
+                  margin: float, x0: float, y0: float,
                   inv_g: float, nx: int, ny: int, start: np.ndarray, items: np.ndarray,
                   xy: np.ndarray, cos_: np.ndarray, sin_: np.ndarray, s: np.ndarray,
                   v_ref: np.ndarray, theta: np.ndarray, d_left: np.ndarray, d_right: np.ndarray,
                   out: np.ndarray, missed: np.ndarray) -> int:
-    """One pass over the states (P, 5) (see :func:`road_frame`); ``out`` (5, P) receives s, d,
+    """One pass over the states (P, 5) (see :func:`road_frame`), with ``cos_th, sin_th`` (P,) of
+    their headings (numpy's vectorised cos and sin: numba's scalar calls took a third of the
+    kernel's time); ``out`` (5, P) receives s, d,
     v_ref(s), theta_ref(s) and the footprint's road excess. States with a point (centre or
     corner) outside the grid's lists are flagged in ``missed`` (P,) and left to the caller;
     returns their number."""
@@ -220,8 +223,8 @@ def _frame_kernel(states: np.ndarray, corners: np.ndarray, margin: float, x0: fl
     for i in range(states.shape[0]):
         cx = states[i, 0]
         cy = states[i, 1]
-        c = math.cos(states[i, 4])
-        sn = math.sin(states[i, 4])
+        c = cos_th[i]
+        sn = sin_th[i]
         px[0] = cx
         py[0] = cy
         for q in range(nc):
@@ -350,9 +353,10 @@ def road_frame(road, states: np.ndarray, corners: np.ndarray, margin: float) -> 
         def f64(a: np.ndarray) -> np.ndarray:
             return np.ascontiguousarray(a, dtype=np.float64)
 
-        miss = _frame_kernel(st, f64(corners), float(margin), g.x0, g.y0, g.inv_g, g.nx, g.ny, g.start,
-                             g.items, g.xy, f64(road._cos), f64(road._sin), f64(road.s), f64(road.v_ref),
-                             f64(road.theta), f64(road.d_left), f64(road.d_right), out, missed)
+        miss = _frame_kernel(st, np.cos(st[:, 4]), np.sin(st[:, 4]), f64(corners), float(margin),
+                             g.x0, g.y0, g.inv_g, g.nx, g.ny, g.start, g.items, g.xy, f64(road._cos),
+                             f64(road._sin), f64(road.s), f64(road.v_ref), f64(road.theta),
+                             f64(road.d_left), f64(road.d_right), out, missed)
     else:
         missed[:] = True
         miss = 1
