@@ -83,6 +83,85 @@ def near_scene(n: int = 60000, seed: int = 1, sig_lo: float = 0.3, sig_hi: float
             0.5 * cov, OBS_SIZE)
 
 
+def wide_scene(n: int = 60000, seed: int = 3, sig_lo: float = 0.5, sig_hi: float = 1.5):
+    """Wide uncertainty, as under a real predictor: every pair close, both vehicles uncertain.
+
+    Per vehicle an independent standard deviation sigma in [0.5, 1.5] m (log-uniform) along its
+    heading and 0.4-1 sigma across it, so the relative covariance has sigma up to ~2.1 m; centre
+    distance 0-10 m (uniform), random headings. No pair is prunable at the default budget.
+    """
+    rng = np.random.default_rng(seed)
+
+    def cov(hd):
+        s1 = np.exp(rng.uniform(np.log(sig_lo), np.log(sig_hi), n))
+        s2 = s1 * rng.uniform(0.4, 1.0, n)
+        c, s = np.cos(hd), np.sin(hd)
+        out = np.empty((n, 2, 2))
+        out[:, 0, 0] = (s1 * c) ** 2 + (s2 * s) ** 2
+        out[:, 1, 1] = (s1 * s) ** 2 + (s2 * c) ** 2
+        out[:, 0, 1] = out[:, 1, 0] = (s1**2 - s2**2) * c * s
+        return out
+
+    ehd = rng.uniform(-np.pi, np.pi, n)
+    ohd = rng.uniform(-np.pi, np.pi, n)
+    ang = rng.uniform(-np.pi, np.pi, n)
+    d = rng.uniform(0.0, 10.0, n)
+    oxy = d[:, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+    return (np.zeros((n, 2)), ehd, cov(ehd), EGO_SIZE, oxy, ohd, cov(ohd), OBS_SIZE)
+
+
+def numpy_closed_form(exy, ehd, ecov, esize, oxy, ohd, ocov, osize):
+    """The same closed form in plain numpy + ``scipy.special.owens_t`` (the comparison baseline).
+
+    Flat batches (n, ...) of rectangles: Minkowski sum of the two rotated rectangles by merging
+    their edge vectors in angle order, whitening with the Cholesky factor of ``ecov + ocov``, then
+    the triangle-fan formula ``P = w - sum_k sgn(h_k) [T(h_k, tb_k / h_k) - T(h_k, ta_k / h_k)]``
+    (``w`` = 1 if the origin is inside), clipped to [0, 1]. No pruning, no error budget.
+    """
+    from scipy.special import owens_t
+
+    n = len(exy)
+
+    def rect(size, hd):
+        h = 0.5 * np.asarray(size, dtype=float)
+        body = np.array([[-h[0], -h[1]], [h[0], -h[1]], [h[0], h[1]], [-h[0], h[1]]])   # CCW
+        c, s = np.cos(hd)[:, None], np.sin(hd)[:, None]
+        return np.stack([c * body[:, 0] - s * body[:, 1], s * body[:, 0] + c * body[:, 1]], -1)
+
+    a = rect(esize, ehd)
+    b = -rect(osize, ohd)                         # -B, still CCW
+    edges = np.concatenate([np.roll(a, -1, 1) - a, np.roll(b, -1, 1) - b], 1)      # (n, 8, 2)
+    ang = np.mod(np.arctan2(edges[..., 1], edges[..., 0]), 2 * np.pi)
+    order = np.argsort(ang, axis=1)
+    edges = np.take_along_axis(edges, order[..., None], 1)
+
+    def lowest(p):
+        key = p[..., 1] * 1e6 + p[..., 0]           # lowest y, then lowest x
+        return np.take_along_axis(p, np.argmin(key, 1)[:, None, None], 1)[:, 0]
+
+    start = lowest(a) + lowest(b)
+    verts = start[:, None] + np.concatenate([np.zeros((n, 1, 2)), np.cumsum(edges[:, :-1], 1)], 1)
+    mu = np.asarray(oxy, dtype=float) - np.asarray(exy, dtype=float)
+    S = np.asarray(ecov, dtype=float) + np.asarray(ocov, dtype=float)
+    l11 = np.sqrt(S[:, 0, 0])
+    l21 = S[:, 1, 0] / l11
+    l22 = np.sqrt(np.maximum(S[:, 1, 1] - l21**2, 1e-300))
+    zx = (verts[..., 0] - mu[:, None, 0]) / l11[:, None]
+    zy = (verts[..., 1] - mu[:, None, 1] - l21[:, None] * zx) / l22[:, None]
+    ax, ay = zx, zy
+    bx, by = np.roll(zx, -1, 1), np.roll(zy, -1, 1)
+    dx, dy = bx - ax, by - ay
+    ll = np.maximum(np.hypot(dx, dy), 1e-300)
+    hs = (ax * by - ay * bx) / ll
+    ta = (ax * dx + ay * dy) / ll
+    tb = (bx * dx + by * dy) / ll
+    h = np.maximum(np.abs(hs), 1e-300)
+    dterm = owens_t(h, tb / h) - owens_t(h, ta / h)
+    inside = (hs > 0).all(1)
+    p = inside.astype(float) - np.sum(np.sign(hs) * dterm, 1)
+    return np.clip(p, 0.0, 1.0)
+
+
 def timed(fn, repeats: int, clock=time.thread_time):
     fn()  # warm-up (numba compile / cache load)
     wall, cpu = [], []
@@ -116,6 +195,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "risk.md")
+    ap.add_argument("--wide-only", action="store_true",
+                    help="only the wide-uncertainty rows (printed, risk.md is not written)")
     args = ap.parse_args()
     info_before = machine()
     r = args.repeats
@@ -138,58 +219,80 @@ def main() -> None:
         rows.append(f"| {name} | {batch} | {n} | {1e3 * wall:.1f} | {1e3 * cpu:.1f} | {n / cpu:.3g} | {err} | {note} |")
         return out
 
-    scene = planning_scene()
-    # precise reference first (single-threaded, not timed against the others), then the threaded
-    # row while the process may still use every CPU, then pin to one CPU
-    exact = collision_probability(*scene, prune=False, validate=False, prune_tol=1e-15)
-    n_cpu = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    thr = max(2, n_cpu)
-    row(f"exact, pruned, {thr} threads", "planning",
-        lambda: collision_probability(*scene, validate=False, threads=thr), ref=exact,
-        note=f"CPU = process time of all {thr} threads", clock=time.process_time)
-    try:
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
-    except (AttributeError, OSError):
-        pass
-    row("exact, raw, precise rules", "planning",
-        lambda: collision_probability(*scene, prune=False, validate=False, prune_tol=1e-15), ref=exact,
-        note="prune_tol 1e-15 (reference of the errors)")
-    row("exact, raw (every pair)", "planning", lambda: collision_probability(*scene, prune=False, validate=False),
-        ref=exact, note="default budget 1e-12")
-    pr = row("exact, pruned (default)", "planning", lambda: collision_probability(*scene, validate=False),
-             ref=exact, note="budget 1e-12: bound < 1e-12 -> 0")
-    row("exact, pruned, precise rules", "planning",
-        lambda: collision_probability(*scene, validate=False, prune_tol=1e-15), ref=exact,
-        note="prune_tol 1e-15 (the default before 2026-12-13)")
-    row("exact, pruned + validate", "planning", lambda: collision_probability(*scene), ref=exact)
-    row("Mahalanobis approx.", "planning", lambda: mahalanobis_probability(*scene, validate=False), ref=exact)
-    row("Gauss-Legendre 21 (own re-implementation of the published quadrature)", "planning",
-        lambda: gauss_legendre_probability(*scene, validate=False), ref=exact, reps=max(3, r // 2))
-    near_frac = float((pr > 0).mean())
+    if not args.wide_only:
+        scene = planning_scene()
+        # precise reference first (single-threaded, not timed against the others), then the threaded
+        # row while the process may still use every CPU, then pin to one CPU
+        exact = collision_probability(*scene, prune=False, validate=False, prune_tol=1e-15)
+        n_cpu = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        thr = max(2, n_cpu)
+        row(f"exact, pruned, {thr} threads", "planning",
+            lambda: collision_probability(*scene, validate=False, threads=thr), ref=exact,
+            note=f"CPU = process time of all {thr} threads", clock=time.process_time)
+        try:
+            os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
+        except (AttributeError, OSError):
+            pass
+        row("exact, raw, precise rules", "planning",
+            lambda: collision_probability(*scene, prune=False, validate=False, prune_tol=1e-15), ref=exact,
+            note="prune_tol 1e-15 (reference of the errors)")
+        row("exact, raw (every pair)", "planning", lambda: collision_probability(*scene, prune=False, validate=False),
+            ref=exact, note="default budget 1e-12")
+        pr = row("exact, pruned (default)", "planning", lambda: collision_probability(*scene, validate=False),
+                 ref=exact, note="budget 1e-12: bound < 1e-12 -> 0")
+        row("exact, pruned, precise rules", "planning",
+            lambda: collision_probability(*scene, validate=False, prune_tol=1e-15), ref=exact,
+            note="prune_tol 1e-15 (the default before 2026-12-13)")
+        row("exact, pruned + validate", "planning", lambda: collision_probability(*scene), ref=exact)
+        row("Mahalanobis approx.", "planning", lambda: mahalanobis_probability(*scene, validate=False), ref=exact)
+        row("Gauss-Legendre 21 (own re-implementation of the published quadrature)", "planning",
+            lambda: gauss_legendre_probability(*scene, validate=False), ref=exact, reps=max(3, r // 2))
+        near_frac = float((pr > 0).mean())
 
-    scene2 = planning_scene(obs_var_max=0.5)
-    ex2 = row("exact, raw, precise rules", "planning, obs cov <= 0.5 m^2",
-              lambda: collision_probability(*scene2, prune=False, validate=False, prune_tol=1e-15))
-    pr2 = row("exact, pruned", "planning, obs cov <= 0.5 m^2",
-              lambda: collision_probability(*scene2, validate=False), ref=ex2)
-    near_frac2 = float((pr2 > 0).mean())
+        scene2 = planning_scene(obs_var_max=0.5)
+        ex2 = row("exact, raw, precise rules", "planning, obs cov <= 0.5 m^2",
+                  lambda: collision_probability(*scene2, prune=False, validate=False, prune_tol=1e-15))
+        pr2 = row("exact, pruned", "planning, obs cov <= 0.5 m^2",
+                  lambda: collision_probability(*scene2, validate=False), ref=ex2)
+        near_frac2 = float((pr2 > 0).mean())
 
-    ns = near_scene()
-    exn = collision_probability(*ns, validate=False, prune_tol=1e-15)
-    row("exact (no pair prunable)", "near pairs, sigma 0.3-1.5 m",
-        lambda: collision_probability(*ns, validate=False), ref=exn)
-    row("Mahalanobis approx.", "near pairs, sigma 0.3-1.5 m", lambda: mahalanobis_probability(*ns, validate=False),
-        ref=exn)
-    row("Gauss-Legendre 21 (own re-implementation of the published quadrature)", "near pairs, sigma 0.3-1.5 m",
-        lambda: gauss_legendre_probability(*ns, validate=False), ref=exn)
-    ns2 = near_scene(seed=2, sig_lo=0.05, sig_hi=0.2)
-    exs = collision_probability(*ns2, validate=False, prune_tol=1e-15)
-    row("exact (no pair prunable)", "near pairs, sigma 0.05-0.2 m",
-        lambda: collision_probability(*ns2, validate=False), ref=exs)
-    row("Mahalanobis approx.", "near pairs, sigma 0.05-0.2 m",
-        lambda: mahalanobis_probability(*ns2, validate=False), ref=exs)
-    row("Gauss-Legendre 21 (own re-implementation of the published quadrature)", "near pairs, sigma 0.05-0.2 m",
-        lambda: gauss_legendre_probability(*ns2, validate=False), ref=exs)
+        ns = near_scene()
+        exn = collision_probability(*ns, validate=False, prune_tol=1e-15)
+        row("exact (no pair prunable)", "near pairs, sigma 0.3-1.5 m",
+            lambda: collision_probability(*ns, validate=False), ref=exn)
+        row("Mahalanobis approx.", "near pairs, sigma 0.3-1.5 m", lambda: mahalanobis_probability(*ns, validate=False),
+            ref=exn)
+        row("Gauss-Legendre 21 (own re-implementation of the published quadrature)", "near pairs, sigma 0.3-1.5 m",
+            lambda: gauss_legendre_probability(*ns, validate=False), ref=exn)
+        ns2 = near_scene(seed=2, sig_lo=0.05, sig_hi=0.2)
+        exs = collision_probability(*ns2, validate=False, prune_tol=1e-15)
+        row("exact (no pair prunable)", "near pairs, sigma 0.05-0.2 m",
+            lambda: collision_probability(*ns2, validate=False), ref=exs)
+        row("Mahalanobis approx.", "near pairs, sigma 0.05-0.2 m",
+            lambda: mahalanobis_probability(*ns2, validate=False), ref=exs)
+        row("Gauss-Legendre 21 (own re-implementation of the published quadrature)", "near pairs, sigma 0.05-0.2 m",
+            lambda: gauss_legendre_probability(*ns2, validate=False), ref=exs)
+
+    if args.wide_only:
+        try:
+            os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
+        except (AttributeError, OSError):
+            pass
+    wsc = wide_scene()
+    exw = collision_probability(*wsc, validate=False, prune_tol=1e-15)
+    row("exact (default budget)", "wide, sigma 0.5-1.5 m each", lambda: collision_probability(*wsc, validate=False),
+        ref=exw)
+    row("exact, precise rules", "wide, sigma 0.5-1.5 m each",
+        lambda: collision_probability(*wsc, validate=False, prune_tol=1e-15), ref=exw)
+    row("numpy + scipy.special.owens_t", "wide, sigma 0.5-1.5 m each", lambda: numpy_closed_form(*wsc), ref=exw,
+        reps=max(3, r // 2), note="plain closed form (baseline)")
+    wide_k = "exact (default budget) / wide, sigma 0.5-1.5 m each"
+    wide_np = "numpy + scipy.special.owens_t / wide, sigma 0.5-1.5 m each"
+
+    if args.wide_only:
+        print(f"{info_before['uptime']}\n" + "\n".join(rows))
+        print(f"{60000 / cpu_of[wide_k]:.3g} pairs/s; {cpu_of[wide_np] / cpu_of[wide_k]:.2f}x numpy + scipy")
+        return
 
     info_after = machine()
     date = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -235,6 +338,10 @@ def main() -> None:
         "computes each exp(-x^2/2) of an edge once and shares it between the Owen's T rules and the tails "
         "(a Mills-ratio polynomial instead of erfc), and calls exp straight from the C library "
         f"(riskplan.risk.libm_exp: {libm_exp.SOURCE}).",
+        f"- wide uncertainty (both vehicles sigma 0.5-1.5 m, all pairs within 10 m, as under a real predictor): "
+        f"{60000 / cpu_of[wide_k]:.3g} pair evaluations / s on one core (issue 14 floor 1e6), "
+        f"{cpu_of[wide_np] / cpu_of[wide_k]:.2f}x the plain numpy + scipy.special.owens_t closed form of the same "
+        "batch in the same run (floor 5x).",
         "- In 'raw' mode every pair gets its Minkowski sum, Cholesky factor and all edges; only edge terms "
         "below the budget's edge cut are skipped (1e-12/64 by default, 1e-18 with the precise rules).",
         "",
