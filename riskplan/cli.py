@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ("run", "doctor", "dataset", "train", "bench", "report")
+COMMANDS = ("run", "bench", "report", "config", "dataset", "train", "doctor")
 
 
 class UserError(Exception):

@@ -87,7 +87,9 @@ class HybridConfig:
     refine_backend : "acados" (paper: acados + HPIPM), "ipopt" or "fatrop"
     refine_attempts : candidates tried in cost order before the braking fallback
     use_refinement : whether to refine at all (False gives the ``rbfn-only`` variant)
-    torch_threads : threads of the network's inference (1: one planner per process/core)
+    torch_threads : threads of the network's inference, set process-wide with
+        ``torch.set_num_threads`` (1: one planner per process/core, the CLI's setting; 0: leave torch's
+        setting alone, the library API's default)
     model_path : MP-RBFN checkpoint (None: $RISKPLAN_MODEL, else the one shipped in the package)
     check_road_boundary : check the trajectory the planner is about to return against the map's
         road boundary (the drivability checker's shapes, where the scenario provides them) over

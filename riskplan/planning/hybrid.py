@@ -49,7 +49,8 @@ class HybridPlanner:
         self.model = model
         import torch
 
-        torch.set_num_threads(config.torch_threads)  # one planner per process: no thread contention
+        if config.torch_threads > 0:  # one planner per process: no thread contention; 0 leaves torch alone
+            torch.set_num_threads(config.torch_threads)
         self.refiner = refiner
         self._boundary = None  # the scenario's road boundary, set by reset()
         self._timing = None    # the goal's timing (config.goal_timing), set by reset()

@@ -213,7 +213,7 @@ class CommonRoadJudge:
     """Judge hooks backed by the drivability checker and the planning problem's goal."""
 
     def __init__(self, cr_scenario, planning_problem, params: VehicleParams = BMW_320I,
-                 boundary: RoadBoundary | None = None) -> None:
+                 boundary: RoadBoundary | None = None, planning_problem_set=None) -> None:
         from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import (
             create_collision_checker,
         )
@@ -222,6 +222,12 @@ class CommonRoadJudge:
         self._cc = create_collision_checker(cr_scenario)
         self.boundary = boundary if boundary is not None else RoadBoundary(cr_scenario, params)
         self._goal = planning_problem.goal
+        self.planning_problem_id = int(planning_problem.planning_problem_id)
+        if planning_problem_set is None:
+            from commonroad.planning.planning_problem import PlanningProblemSet
+
+            planning_problem_set = PlanningProblemSet([planning_problem])
+        self.planning_problem_set = planning_problem_set  # for the official solution check
         self._params = params
         self._slices: dict[int, object] = {}
 
@@ -268,29 +274,64 @@ class CommonRoadJudge:
         return False, f"infeasible transition at step {len(inputs.state_list) - 1}"
 
 
-def load_scenario(path: str, params: VehicleParams = BMW_320I, config: RoadConfig = RoadConfig()) -> Scenario:
-    """Load a CommonRoad XML file into a :class:`Scenario`.
+def load_scenario(source, params: VehicleParams = BMW_320I, config: RoadConfig = RoadConfig(),
+                  planning_problem=None) -> Scenario:
+    """Load a CommonRoad scenario into a :class:`Scenario`, from a file or from objects in memory.
+
+    Parameters
+    ----------
+    source : path of a CommonRoad XML file, or an in-memory ``commonroad.scenario.scenario.Scenario``
+    params : ego vehicle parameters
+    config : road model settings
+    planning_problem : with an in-memory scenario: a ``PlanningProblem`` or a ``PlanningProblemSet``
+        (its first problem is planned); ignored for a file (its first planning problem is used)
 
     Raises
     ------
     ScenarioError with one clear line for a missing file, a file that is not XML or not
     CommonRoad, an unsupported format version, no planning problem, no route to the goal or a
-    non-finite initial state.
+    non-finite initial state. An object that is neither a path nor a CommonRoad scenario is named
+    by its type only.
     """
-    path = str(path)
-    _check_file(path)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        from commonroad.common.file_reader import CommonRoadFileReader
+    pset = None
+    if isinstance(source, str | os.PathLike):
+        path = str(source)
+        _check_file(path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            from commonroad.common.file_reader import CommonRoadFileReader
 
-        try:
-            cr_scenario, problems = CommonRoadFileReader(path).open()
-        except Exception as exc:
-            raise ScenarioError(f"{path}: cannot read the CommonRoad scenario ({type(exc).__name__}: {exc})"
-                                ) from None
-    pps = list(problems.planning_problem_dict.values())
+            try:
+                cr_scenario, pset = CommonRoadFileReader(path).open()
+            except Exception as exc:
+                raise ScenarioError(f"{path}: cannot read the CommonRoad scenario ({type(exc).__name__}: {exc})"
+                                    ) from None
+        pps = list(pset.planning_problem_dict.values())
+    else:
+        from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
+        from commonroad.scenario.scenario import Scenario as CRScenario
+
+        if not isinstance(source, CRScenario):
+            raise ScenarioError(f"expected a CommonRoad XML path or a commonroad Scenario, got a "
+                                f"{type(source).__name__}")
+        import copy
+
+        cr_scenario = copy.deepcopy(source)  # ego copies are removed below: never from the caller's object
+        path = f"<scenario {cr_scenario.scenario_id}>"
+        if isinstance(planning_problem, PlanningProblemSet):
+            pset = planning_problem
+            pps = list(pset.planning_problem_dict.values())
+        elif isinstance(planning_problem, PlanningProblem):
+            pset = PlanningProblemSet([planning_problem])
+            pps = [planning_problem]
+        elif planning_problem is None:
+            pps = []
+        else:
+            raise ScenarioError(f"{path}: planning_problem must be a PlanningProblem or PlanningProblemSet, "
+                                f"got a {type(planning_problem).__name__}")
     if not pps:
-        raise ScenarioError(f"{path}: the file has no planning problem")
+        raise ScenarioError(f"{path}: the file has no planning problem" if pset is not None or
+                            not path.startswith("<") else f"{path}: no planning problem given")
     pp = pps[0]
     init = pp.initial_state
     try:
@@ -311,7 +352,8 @@ def load_scenario(path: str, params: VehicleParams = BMW_320I, config: RoadConfi
     ego = np.array([init_vals[0] - b * math.cos(th), init_vals[1] - b * math.sin(th),
                     init_vals[2], init_vals[3], th])
     boundary = RoadBoundary(cr_scenario, params)
-    judge = CommonRoadJudge(cr_scenario, pp, params, boundary)
+    judge = CommonRoadJudge(cr_scenario, pp, params, boundary, pset)
+    judge.original_scenario = None if isinstance(source, str | os.PathLike) else source
     if boundary.note:
         notes.append(boundary.note)
     return Scenario(str(cr_scenario.scenario_id), path, dt, ego, goal, road, obstacles, judge, max_steps,

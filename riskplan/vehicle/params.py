@@ -1,26 +1,73 @@
 """Vehicle parameters and limits (paper Table "Parameters and limits").
 
-The paper's table rounds the CommonRoad BMW 320i (vehicle id 2) values. Closed-loop runs are
-judged by the CommonRoad drivability checker with the exact BMW 320i parameters, so the planner
-uses those exact values wherever they are tighter than the paper's rounded ones:
+The ego vehicle is CommonRoad's BMW 320i (vehicle type id 2). Closed-loop runs are judged by the
+CommonRoad drivability checker, which takes its BMW 320i from commonroad-vehicle-models
+(``vehiclemodels/parameters/parameters_vehicle2.yaml``); :func:`bmw_320i_reference` reads that
+file, so the dimensions below are the checker's own numbers, never hand-typed. Where the planner
+uses a tighter limit on purpose, the table says why:
 
-============================  =============  ===============  ==================================
-quantity                      paper table    used here        why
-============================  =============  ===============  ==================================
-wheelbase l_wb                2.6 m          2.5788 m         BMW 320i a + b (checker's model)
-width w                       1.6 m          1.610 m          BMW 320i
-switching velocity v_s        7.4 m/s        7.319 m/s        BMW 320i; 7.4 would be looser
-steering angle delta          [-1.0, 1.0]    [-0.910, 0.910]  checker's steering limit; 1.0 looser
-steering rate v_delta         +-0.4 rad/s    +-0.4 rad/s      same
-velocity v                    [0, 28] m/s    [0, 28] m/s      same (checker allows up to 50.8)
-long. acceleration            +-11.5 m/s^2   +-11.5 m/s^2     same
-lat. acceleration             +-4.9 m/s^2    +-4.905 m/s^2    g / 2, as the MP-RBFN reference
-============================  =============  ===============  ==================================
+============================  =============  ===============  ========================================
+quantity                      paper table    used here        source / why
+============================  =============  ===============  ========================================
+wheelbase l_wb                2.6 m          a + b 2.57891 m  checker's BMW 320i (KS model: l = a + b)
+rear axle -> centre b         -              1.4227170936 m   checker's b (it shifts positions by b)
+length, width                 -, 1.6 m       4.508, 1.61 m    checker's BMW 320i
+switching velocity v_s        7.4 m/s        7.319 m/s        checker's BMW 320i; 7.4 would be looser
+steering angle delta          [-1.0, 1.0]    [-0.910, 0.910]  TIGHTER than the checker's +-1.066: the
+                                                              shipped MP-RBFN's OCP data set and
+                                                              training domain were generated with
+                                                              0.910 (vehicle 1's value, taken by
+                                                              mistake at the time); a tighter bound
+                                                              never makes a trajectory infeasible
+steering rate v_delta         +-0.4 rad/s    +-0.4 rad/s      checker's BMW 320i
+velocity v                    [0, 28] m/s    [0, 28] m/s      TIGHTER than the checker's
+                                                              [-13.9, 50.8]: paper table, no reversing
+long. acceleration            +-11.5 m/s^2   +-11.5 m/s^2     checker's BMW 320i
+lat. acceleration             +-4.9 m/s^2    +-4.905 m/s^2    g / 2, as the MP-RBFN reference (the
+                                                              checker's KS model has no such bound)
+long. jerk                    -              10 m/s^3         MP-RBFN reference (checker: 1e4)
+============================  =============  ===============  ========================================
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
+from types import SimpleNamespace
+
+
+@lru_cache(maxsize=1)
+def bmw_320i_reference() -> SimpleNamespace:
+    """The BMW 320i as the drivability checker knows it: commonroad-vehicle-models' vehicle 2.
+
+    Read with PyYAML from the installed package's ``parameters_vehicle2.yaml`` (the file
+    ``vehiclemodels.parameters_vehicle2()`` and the checker's ``VehicleParameterMapping`` load),
+    without importing omegaconf. Returns a namespace with ``a``, ``b``, ``l``, ``w`` [m],
+    ``steering`` (``min``, ``max`` [rad], ``v_min``, ``v_max`` [rad/s]) and ``longitudinal``
+    (``a_max`` [m/s^2], ``v_min``, ``v_max``, ``v_switch`` [m/s]).
+    """
+    import importlib.util
+    from pathlib import Path
+
+    import yaml
+
+    spec = importlib.util.find_spec("vehiclemodels")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("commonroad-vehicle-models (vehiclemodels) is not installed")
+    path = Path(next(iter(spec.submodule_search_locations))) / "parameters" / "parameters_vehicle2.yaml"
+    data = yaml.safe_load(path.read_text())
+
+    def ns(d):
+        return SimpleNamespace(**{k: ns(v) if isinstance(v, dict) else v for k, v in d.items()})
+
+    return ns(data)
+
+
+def _ref(*names: str) -> float:
+    obj = bmw_320i_reference()
+    for n in names:
+        obj = getattr(obj, n)
+    return float(obj)
 
 
 @dataclass(frozen=True)
@@ -30,12 +77,12 @@ class VehicleParams:
     Attributes
     ----------
     wheelbase : float
-        l_wb [m]; BMW 320i a + b = 1.1561 + 1.4227 (paper table: 2.6).
+        l_wb [m]; the checker's BMW 320i a + b (paper table: 2.6).
     length, width : float
         Footprint rectangle [m]; BMW 320i (paper table: w = 1.6).
     rear_axle_to_center : float
         Distance from the rear axle (the model's reference point) forward to the footprint
-        centre [m]; BMW 320i b (CoG to rear axle), as the drivability checker converts.
+        centre [m]; exactly the checker's BMW 320i b (CoG to rear axle), by which it converts.
     v_min, v_max : float
         Velocity bounds [m/s] (paper table).
     v_switch : float
@@ -45,7 +92,8 @@ class VehicleParams:
     a_lat_max : float
         Maximum lateral acceleration [m/s^2] (paper table: 4.9).
     delta_max : float
-        Steering angle bound |delta| [rad]; the checker's 0.910 (paper table: 1.0).
+        Steering angle bound |delta| [rad]; 0.910, tighter than the checker's 1.066 because the
+        shipped MP-RBFN was trained on that domain (paper table: 1.0).
     v_delta_max : float
         Steering rate bound |v_delta| [rad/s] (paper table).
     jerk_max : float
@@ -53,17 +101,17 @@ class VehicleParams:
         normalisation (MP-RBFN reference: 10).
     """
 
-    wheelbase: float = 2.5788
-    length: float = 4.508
-    width: float = 1.610
-    rear_axle_to_center: float = 1.4227
+    wheelbase: float = _ref("a") + _ref("b")
+    length: float = _ref("l")
+    width: float = _ref("w")
+    rear_axle_to_center: float = _ref("b")
     v_min: float = 0.0
     v_max: float = 28.0
-    v_switch: float = 7.319
-    a_max: float = 11.5
+    v_switch: float = _ref("longitudinal", "v_switch")
+    a_max: float = _ref("longitudinal", "a_max")
     a_lat_max: float = 4.905
     delta_max: float = 0.910
-    v_delta_max: float = 0.4
+    v_delta_max: float = _ref("steering", "v_max")
     jerk_max: float = 10.0
 
     def __post_init__(self) -> None:
