@@ -21,8 +21,17 @@ class UserError(Exception):
 def build_parser() -> argparse.ArgumentParser:
     from riskplan import __version__
 
-    parser = argparse.ArgumentParser(prog="riskplan", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="riskplan",
+        description="Risk-aware motion planning on CommonRoad scenarios: drive a scenario with a planner (run), "
+                    "many scenarios into a results table (bench), summarise it (report), show or change the "
+                    "settings (config), make the training data and the network (dataset, train), check the "
+                    "installation (doctor).",
+        epilog="example: riskplan run --planner hybrid --solution out/   (riskplan COMMAND --help for more)")
     parser.add_argument("--version", action="version", version=f"riskplan {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="say more on stderr (-v: steps of the work, -vv: debug details)")
+    parser.add_argument("-q", "--quiet", action="store_true", help="only errors on stderr (no progress)")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
         try:
@@ -35,6 +44,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _setup_logging(verbose: int, quiet: bool) -> None:
+    """The ``riskplan`` logger on stderr: warnings by default, info with -v, debug with -vv, errors with -q."""
+    import logging
+
+    level = logging.ERROR if quiet else logging.DEBUG if verbose >= 2 else logging.INFO if verbose else logging.WARNING
+    logger = logging.getLogger("riskplan")
+    logger.setLevel(level)
+    if not any(getattr(h, "_riskplan", False) for h in logger.handlers):
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("riskplan: %(message)s"))
+        handler._riskplan = True
+        logger.addHandler(handler)
+    logger.propagate = False
+
+
 def _terminate(signum, frame) -> None:
     raise KeyboardInterrupt
 
@@ -42,6 +66,7 @@ def _terminate(signum, frame) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _setup_logging(args.verbose, args.quiet)
     import signal
     import threading
 
@@ -70,10 +95,22 @@ def entry() -> None:
     """
     import os
 
-    code = main()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    code = 1
+    try:
+        code = main()
+    except SystemExit as exc:  # argparse's usage errors and --help
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    except BaseException:
+        import traceback
+
+        traceback.print_exc()
+        code = 1
+    finally:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        finally:
+            os._exit(code)
 
 
 if __name__ == "__main__":

@@ -264,6 +264,10 @@ def _from_bench_json(doc: dict) -> dict:
         if "check_feasibility" in res:
             out["sim"]["check_feasibility"] = bool(res["check_feasibility"])
     settings = (last.get("bench") or {}).get("settings")
+    if isinstance(settings, str) and settings:
+        import yaml
+
+        settings = yaml.safe_load(settings)
     if isinstance(settings, dict):
         for key in ("road", "predictor"):
             if key in settings:
@@ -339,3 +343,14 @@ def effective_document(planner: str, settings: Settings | None = None, predictor
             "sim": to_dict(settings.sim_config(planner)),
             "road": to_dict(settings.road_config()),
             "predictor": {"covariance": to_dict(settings.build_predictor(predictor).covariance)}}
+
+
+def load_settings_text(text: str) -> Settings:
+    """Settings from a YAML document's text ("" = defaults), as shipped to bench workers."""
+    import yaml
+
+    if not text:
+        return Settings()
+    doc = yaml.safe_load(text) or {}
+    _check_top(doc, "settings")
+    return Settings(doc, "settings")

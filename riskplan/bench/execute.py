@@ -85,23 +85,37 @@ def _simulate(job: Job) -> dict:
     from riskplan.sim import SimConfig, simulate
     from riskplan.vehicle.params import BMW_320I
 
+    from riskplan.config_io import load_settings_text
+
+    settings = load_settings_text(job.settings)
     try:
-        scenario = load_scenario(job.scenario_path)
+        scenario = load_scenario(job.scenario_path, config=settings.road_config())
     except ScenarioError as exc:
         return {"outcome": "invalid", "detail": f"scenario: {exc}"}
     except Exception as exc:  # a loader bug, not the file's fault
         return {"outcome": "error", "detail": f"scenario load raised {_reason(exc)}{_where(exc)}"}
     try:
-        planner = build_planner(job.planner)
+        planner = settings.build_planner(job.planner) if job.settings else build_planner(job.planner)
     except Exception as exc:
         return {"outcome": "error", "detail": f"planner build raised {_reason(exc)}{_where(exc)}"}
-    predictor = build_predictor(job.predictor)
-    config = SimConfig(horizon_steps=job.horizon_steps, replan_every=job.replan_every,
-                       check_feasibility=job.check_feasibility)
+    predictor = settings.build_predictor(job.predictor) if job.settings else build_predictor(job.predictor)
+    config = SimConfig(**{**(settings.sim_config().__dict__ if job.settings else {}),
+                          "horizon_steps": job.horizon_steps, "replan_every": job.replan_every,
+                          "check_feasibility": job.check_feasibility})
     result = simulate(scenario, planner, predictor, config)
     m = run_metrics(result, scenario.obstacles, BMW_320I.size, BMW_320I.rear_axle_to_center)
     t = m["plan_time_ms"]
-    return {"outcome": m["outcome"], "detail": m["detail"], "steps": m["steps"], "feasible": m["feasible"],
+    official = {}
+    if job.official or job.solution_dir:
+        from riskplan.scenario.cr_solution import check_run
+
+        try:
+            chk = check_run(scenario, result.states, job.cost_function, job.solution_dir or None)
+            official = {"cr_valid": chk.valid, "cr_detail": chk.detail, "cr_cost": chk.cost,
+                        "cost_function": chk.cost_function}
+        except Exception as exc:
+            official = {"cr_valid": None, "cr_detail": f"checker raised {_reason(exc)}{_where(exc)}"}
+    return {**official, "outcome": m["outcome"], "detail": m["detail"], "steps": m["steps"], "feasible": m["feasible"],
             "feasibility_detail": m["feasibility_detail"], "plan_ms_median": t["median"], "plan_ms_p95": t["p95"],
             "plan_ms_max": t["max"], "plan_calls": m["plan_calls"], "stage_ms": m["stage_ms"],
             "min_obstacle_distance": m["min_obstacle_distance"], "obstacle_cost": m["obstacle_cost"],

@@ -20,6 +20,10 @@ class Job:
     check_feasibility : run the drivability checker's feasibility check on the driven trajectory
     horizon_steps : prediction / plan horizon handed to the planner [steps]
     config_hash : hash of the resolved planner and simulation configuration (recorded with the row)
+    settings : the configuration document (YAML text, :mod:`riskplan.config_io`; "" = defaults)
+    official : run CommonRoad's solution checker and benchmark cost on the driven trajectory
+    solution_dir : folder for the CommonRoad solution file of the run ("" = none)
+    cost_function : CommonRoad benchmark cost function id
     """
 
     scenario_path: str
@@ -30,6 +34,10 @@ class Job:
     check_feasibility: bool = True
     horizon_steps: int = 30
     config_hash: str = ""
+    settings: str = ""
+    official: bool = True
+    solution_dir: str = ""
+    cost_function: str = "WX1"
 
     @property
     def scenario(self) -> str:
@@ -88,8 +96,8 @@ def discover_scenarios(directory: str | Path, list_file: str | Path | None = Non
 
 def make_jobs(files: list[Path], planners: list[str], replan_every: dict[str, int], predictor: str,
               timeout_s: float, check_feasibility: bool = True, horizon_steps: int = 30,
-              config_hash: dict[str, str] | None = None) -> list[Job]:
+              config_hash: dict[str, str] | None = None, **extra) -> list[Job]:
     """One job per (scenario file, planner), scenario-major so that planners of one scenario run close together."""
     config_hash = config_hash or {}
     return [Job(str(f), p, predictor, int(replan_every.get(p, 1)), float(timeout_s), check_feasibility,
-                horizon_steps, config_hash.get(p, "")) for f in files for p in planners]
+                horizon_steps, config_hash.get(p, ""), **extra) for f in files for p in planners]

@@ -45,6 +45,10 @@ class BenchConfig:
     kill_grace_s : a job still running this long past ``timeout_s`` (native code ignoring the limit) is
         killed with its worker process [s]
     progress : show a tqdm progress bar on stderr
+    settings : configuration document (YAML text, :mod:`riskplan.config_io`; "" = every default)
+    official : run CommonRoad's solution checker (valid_solution) and the benchmark cost on every run
+    solutions : write a CommonRoad solution file per run into ``out/solutions/<planner>/``
+    cost_function : CommonRoad benchmark cost function id of the solutions and the cost column
     start_method : how local worker processes start ("spawn"; "fork" shares the parent's
         registered planners but deadlocked in multi-threaded C++ of the route planner)
     """
@@ -65,6 +69,10 @@ class BenchConfig:
     kill_grace_s: float = 30.0
     progress: bool = True
     start_method: str = "spawn"
+    settings: str = ""
+    official: bool = True
+    solutions: bool = False
+    cost_function: str = "WX1"
 
     def __post_init__(self) -> None:
         if not self.planners:
@@ -112,13 +120,17 @@ def resolve_planner(name: str, config: BenchConfig) -> dict:
     """
     from riskplan.planning import build_planner
 
+    from riskplan.config_io import load_settings_text
+
+    settings = load_settings_text(config.settings)
     note = ""
     try:
-        planner = build_planner(name)
+        planner = settings.build_planner(name) if config.settings else build_planner(name)
     except Exception as exc:
         planner, note = None, f"could not be built: {type(exc).__name__}: {exc}"
     own = getattr(planner, "replan_every", None)
-    replan = config.replan_every or (int(own) if own else 1)
+    per = (settings.doc.get("replan_every") or {}).get(name) or (settings.doc.get("sim") or {}).get("replan_every")
+    replan = config.replan_every or (int(per) if per else None) or (int(own) if own else 1)
     resolved = {"planner": name, "replan_every": replan, "planner_default_replan_every": own,
                 "planner_config": _config_dict(getattr(planner, "config", None)), "predictor": config.predictor,
                 "horizon_steps": config.horizon_steps, "check_feasibility": config.check_feasibility}
@@ -171,6 +183,12 @@ def run_bench(config: BenchConfig) -> BenchSummary:
     jobs = make_jobs(files, list(resolved), {p: r["replan_every"] for p, r in resolved.items()}, config.predictor,
                      config.timeout_s, config.check_feasibility, config.horizon_steps,
                      {p: r["config_hash"] for p, r in resolved.items()})
+    if config.settings or config.solutions or not config.official or config.cost_function != "WX1":
+        import dataclasses as _dc
+
+        jobs = [_dc.replace(j, settings=config.settings, official=config.official, cost_function=config.cost_function,
+                            solution_dir=str(out / "solutions" / j.planner) if config.solutions else "")
+                for j in jobs]
     keys = {j.key for j in jobs}
     if config.retry_errors:
         stale = {k for k, row in table.finished().items() if k in keys and row["outcome"] in HARNESS_OUTCOMES}

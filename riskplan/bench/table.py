@@ -17,14 +17,17 @@ COLUMNS = (
     "scenario", "planner", "predictor", "replan_every", "outcome", "detail", "steps", "feasible",
     "feasibility_detail", "plan_ms_median", "plan_ms_p95", "plan_ms_max", "plan_calls", "stage_ms",
     "min_obstacle_distance", "obstacle_cost", "steering_rate", "long_jerk", "fallbacks", "config_hash",
-    "version", "wall_s", "worker", "finished_at", "scenario_file",
+    "version", "wall_s", "worker", "finished_at", "scenario_file", "cr_valid", "cr_detail", "cr_cost",
+    "cost_function",
 )
 """Columns of results.csv. ``stage_ms`` is a JSON object of per-stage median times [ms];
 ``feasible`` is true / false / empty (not checked); outcomes are success, time_limit, collision,
-invalid (from the simulator's judge) or error, timeout (from the harness)."""
+invalid (from the simulator's judge) or error, timeout (from the harness). ``cr_valid`` is CommonRoad's
+own verdict (``valid_solution``: goal reached, no collision, feasible) true / false / empty (not checked),
+``cr_cost`` the CommonRoad benchmark cost of ``cost_function``."""
 
 FLOAT_COLUMNS = ("plan_ms_median", "plan_ms_p95", "plan_ms_max", "min_obstacle_distance", "obstacle_cost",
-                 "steering_rate", "long_jerk", "wall_s")
+                 "steering_rate", "long_jerk", "wall_s", "cr_cost")
 INT_COLUMNS = ("replan_every", "steps", "plan_calls", "fallbacks")
 HARNESS_OUTCOMES = ("error", "timeout")
 
@@ -58,6 +61,8 @@ def parse_row(raw: dict) -> dict:
         row[col] = int(float(row[col])) if row.get(col) not in (None, "") else 0
     feas = row.get("feasible", "")
     row["feasible"] = True if feas == "true" else False if feas == "false" else None
+    crv = row.get("cr_valid", "")
+    row["cr_valid"] = True if crv == "true" else False if crv == "false" else None
     row["stage_ms"] = json.loads(row["stage_ms"]) if row.get("stage_ms") else {}
     return row
 

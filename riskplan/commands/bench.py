@@ -30,6 +30,17 @@ def add_parser(sub) -> None:
     p.add_argument("--no-feasibility", action="store_true", help="skip the drivability feasibility check")
     p.add_argument("--retry-errors", action="store_true", help="run again the jobs whose rows say error or timeout")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--config", metavar="FILE",
+                   help="settings file (YAML from `riskplan config show`, or the config.json of an earlier bench "
+                        "to reproduce its rows)")
+    p.add_argument("--set", dest="assignments", action="append", default=[], metavar="KEY=VALUE",
+                   help="change one setting, e.g. planners.hybrid.sampling.dx=1.5 (repeatable)")
+    p.add_argument("--solutions", action="store_true",
+                   help="write a CommonRoad solution file per run into DIR/solutions/PLANNER/")
+    p.add_argument("--cost-function", default="WX1", metavar="ID",
+                   help="CommonRoad benchmark cost function of the solutions and the cr_cost column (default: WX1)")
+    p.add_argument("--no-official", action="store_true",
+                   help="skip CommonRoad's solution checker and benchmark cost (columns cr_valid, cr_cost)")
     p.set_defaults(func=run)
 
 
@@ -42,12 +53,25 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--workers must be >= 0, got {args.workers}")
     if args.limit is not None and args.limit < 1:
         raise UserError(f"--limit must be >= 1, got {args.limit}")
+    from riskplan.config_io import ConfigError, load_settings
+    from riskplan.scenario.cr_solution import COST_FUNCTIONS
+
+    if args.cost_function not in COST_FUNCTIONS:
+        raise UserError(f"--cost-function {args.cost_function}: unknown; choose from {', '.join(COST_FUNCTIONS)}")
+    try:
+        settings = load_settings(args.config, args.assignments, planners)
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+    text = settings.to_yaml() if settings.doc else ""
+    horizon = (settings.doc.get("sim") or {}).get("horizon_steps", 30)
     try:
         config = BenchConfig(scenarios=args.scenarios, out=args.out, planners=planners, list_file=args.list_file,
                              predictor=args.predictor, workers=args.workers, ray_address=args.ray_address,
                              replan_every=args.replan_every, timeout_s=args.timeout, limit=args.limit,
                              check_feasibility=not args.no_feasibility, retry_errors=args.retry_errors,
-                             progress=not args.no_progress)
+                             progress=not args.no_progress, settings=text, official=not args.no_official,
+                             solutions=args.solutions, cost_function=args.cost_function,
+                             horizon_steps=int(horizon))
         summary = run_bench(config)
     except ValueError as exc:
         raise UserError(str(exc)) from None
