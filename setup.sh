@@ -1,6 +1,17 @@
 #!/usr/bin/env bash
 # Create .venv/ and install riskplan (editable) with every dependency from requirements.txt.
+#   ./setup.sh                 the BSD-compatible set
+#   ./setup.sh --with-checker  also `triangle` (Shewchuk's Triangle: non-free, no commercial use without
+#                              permission), which CommonRoad's valid_solution needs for its road-boundary part
 set -euo pipefail
+WITH_CHECKER=0
+for arg in "$@"; do
+  case "$arg" in
+    --with-checker) WITH_CHECKER=1 ;;
+    -h|--help) sed -n 2,5p "$0"; exit 0 ;;
+    *) echo "setup.sh: error: unknown option $arg (known: --with-checker)" >&2; exit 2 ;;
+  esac
+done
 cd "$(dirname "$0")"
 PY=${PYTHON:-python3}
 if ! "$PY" -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else 1)'; then
@@ -19,6 +30,10 @@ echo "== restoring the full casadi 3.8.2 (IPOPT, fatrop)"
 "${PIP[@]}" install -q --force-reinstall --no-deps casadi==3.8.2
 .venv/bin/python -c "import casadi as ca, sys; sys.exit(0 if ca.has_nlpsol('ipopt') and ca.has_nlpsol('fatrop') else 1)" \
   || { echo "setup.sh: error: casadi lacks IPOPT or fatrop after install" >&2; exit 1; }
+if [ "$WITH_CHECKER" = 1 ]; then
+  echo "== installing the optional checker extra: triangle (non-free licence, see README)"
+  "${PIP[@]}" install -q --no-deps "triangle==20250106"
+fi
 echo "== installing riskplan (editable)"
 "${PIP[@]}" install -q --no-deps --no-build-isolation -e .
 "${PIP[@]}" check

@@ -78,14 +78,13 @@ def failure_row(job: Job, outcome: str, detail: str, wall_s: float = math.nan) -
 
 
 def _simulate(job: Job) -> dict:
+    from riskplan.config_io import load_settings_text
     from riskplan.metrics import run_metrics
     from riskplan.planning import build_planner
     from riskplan.scenario import ScenarioError, load_scenario
     from riskplan.scenario.prediction import build_predictor
     from riskplan.sim import SimConfig, simulate
     from riskplan.vehicle.params import BMW_320I
-
-    from riskplan.config_io import load_settings_text
 
     settings = load_settings_text(job.settings)
     try:

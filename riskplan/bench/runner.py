@@ -118,9 +118,8 @@ def resolve_planner(name: str, config: BenchConfig) -> dict:
     Builds the planner once here to read its ``replan_every`` and ``config``; a planner that cannot
     be built here still gets jobs (each becomes an error row with the reason).
     """
-    from riskplan.planning import build_planner
-
     from riskplan.config_io import load_settings_text
+    from riskplan.planning import build_planner
 
     settings = load_settings_text(config.settings)
     note = ""

@@ -68,7 +68,8 @@ def from_commonroad_states(cr_states, params: VehicleParams = BMW_320I) -> np.nd
     return np.asarray(rows, dtype=float).reshape(-1, 5)
 
 
-def build_solution(scenario_id, planning_problem_id: int, states: np.ndarray, cost_function: str = DEFAULT_COST_FUNCTION,
+def build_solution(scenario_id, planning_problem_id: int, states: np.ndarray,
+                   cost_function: str = DEFAULT_COST_FUNCTION,
                    params: VehicleParams = BMW_320I, time_step0: int = 0, computation_time: float | None = None):
     """A CommonRoad :class:`~commonroad.common.solution.Solution` of one planning problem: KS model,
     BMW 320i (vehicle type id 2), the given benchmark cost function, the driven states."""
