@@ -16,8 +16,8 @@ switching velocity v_s        7.4 m/s        7.319 m/s        checker's BMW 320i
 steering angle delta          [-1.0, 1.0]    [-0.910, 0.910]  TIGHTER than the checker's +-1.066: the
                                                               shipped MP-RBFN's OCP data set and
                                                               training domain were generated with
-                                                              0.910 (vehicle 1's value, taken by
-                                                              mistake at the time); a tighter bound
+                                                              0.910 (CommonRoad vehicle 1's value,
+                                                              not the BMW 320i's); a tighter bound
                                                               never makes a trajectory infeasible
 steering rate v_delta         +-0.4 rad/s    +-0.4 rad/s      checker's BMW 320i
 velocity v                    [0, 28] m/s    [0, 28] m/s      TIGHTER than the checker's
