@@ -100,6 +100,8 @@ def entry() -> None:
         code = main()
     except SystemExit as exc:  # argparse's usage errors and --help
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
+        code = 0
     except BaseException:
         import traceback
 

@@ -94,6 +94,34 @@ def _check_writable_dir(folder: str, what: str, file: str | None = None) -> None
         raise UserError(f"{what}: is a folder, expected a file name")
 
 
+class _Recorder:
+    """Wraps a planner and keeps, per planning step, the candidates it sampled (planners that expose
+    ``last_candidates``: states (M, N + 1, 5), collision probabilities (M,)), for ``--render``."""
+
+    def __init__(self, planner, keep: int = 40) -> None:
+        self._inner = planner
+        self._keep = keep
+        self.candidates: dict[int, tuple] = {}
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+    def reset(self, scenario) -> None:
+        self._inner.reset(scenario)
+
+    def plan(self, obs):
+        import numpy as np
+
+        result = self._inner.plan(obs)
+        cand = getattr(self._inner, "last_candidates", None)
+        if cand is not None:
+            states, prob = cand
+            pick = np.linspace(0, len(states) - 1, min(self._keep, len(states))).astype(int)
+            self.candidates[int(obs.time_step)] = (np.array(states[pick]), np.array(prob[pick]))
+            self._inner.last_candidates = None
+        return result
+
+
 def run(args: argparse.Namespace) -> int:
     from riskplan.cli import UserError
     from riskplan.config_io import ConfigError, load_settings
@@ -140,7 +168,8 @@ def run(args: argparse.Namespace) -> int:
                 end = "\n" if not sys.stderr.isatty() else ""
                 print(f"\rrun: step {k + 1}/{total} (time limit)", end=end, file=sys.stderr, flush=True)
 
-    result = simulate(scenario, planner, predictor, config, progress=progress)
+    recorder = _Recorder(planner) if args.render else None
+    result = simulate(scenario, recorder or planner, predictor, config, progress=progress)
     if show and sys.stderr.isatty():
         print(file=sys.stderr)
     metrics = run_metrics(result, scenario.obstacles, BMW_320I.size, BMW_320I.rear_axle_to_center)
@@ -184,7 +213,7 @@ def run(args: argparse.Namespace) -> int:
 
         log.info("rendering %s", args.render)
         try:
-            render_run(scenario, result, args.render, predictor=predictor)
+            render_run(scenario, result, args.render, predictor=predictor, candidates=recorder.candidates)
         except OSError as exc:
             raise UserError(f"--render {args.render}: {exc.strerror or exc}") from None
         if not args.json:

@@ -54,6 +54,7 @@ class HybridPlanner:
         self.refiner = refiner
         self._boundary = None  # the scenario's road boundary, set by reset()
         self._timing = None    # the goal's timing (config.goal_timing), set by reset()
+        self.last_candidates = None  # the last cycle's sampled candidates and their collision probabilities
         if self.refiner is None and config.use_refinement:
             self.refiner = build_refiner(config.refine_backend, config.refine, params)
 
@@ -112,6 +113,7 @@ class HybridPlanner:
         states[:, 0] = ego  # the primitive starts exactly at the observed state
         counts["candidates"] = int(states.shape[0])
         p_traj, _ = trajectory_risk(states, obs.predictions, sc.ego_sigma, p)
+        self.last_candidates = (states, p_traj)  # for rendering: (M, N + 1, 5) states, (M,) probabilities
         t4 = time.perf_counter()
         timings["risk"] = t4 - t3
         terms = cost_terms(states, obs.dt, road, p_traj, cfg.cost, p)

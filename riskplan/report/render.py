@@ -46,7 +46,7 @@ def _status_at(result, k: int) -> str:
 
 
 def render_run(scenario, result, out: str, predictor=None, every: int = 1, fps: int = 10,
-               view: float = 40.0) -> None:
+               view: float = 40.0, candidates: dict | None = None) -> None:
     """Write an animation of ``result`` (a RunResult of ``scenario``) to ``out`` (.gif or .mp4).
 
     Each frame: the map and obstacles at that step (commonroad renderer), the goal region, 2-sigma
@@ -73,11 +73,22 @@ def render_run(scenario, result, out: str, predictor=None, every: int = 1, fps: 
         steps.append(result.steps)
     plan_steps = result.plan_steps if result.plan_steps is not None else np.zeros(0, int)
     goals = _goal_polygons(scenario)
+    candidates = candidates or {}
+    from matplotlib import cm
+    from matplotlib.colors import LogNorm
+
+    norm = LogNorm(vmin=1e-6, vmax=1.0)
+    cmap = plt.get_cmap("plasma")
+    if candidates:
+        fig.colorbar(cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, fraction=0.03, pad=0.02,
+                     label="candidate collision probability")
     handles = [Patch(facecolor="tab:green", alpha=0.3, label="goal region"),
                Patch(facecolor="tab:orange", label="ego"),
                Line2D([], [], color="k", lw=1, label="driven"),
                Line2D([], [], color="tab:orange", lw=2, label="chosen plan (3 s)"),
                Line2D([], [], color="tab:blue", lw=0.8, label="prediction 2-sigma")]
+    if candidates:
+        handles.append(Line2D([], [], color=cmap(0.5), lw=0.6, label="sampled candidates"))
 
     def frame(k: int) -> None:
         ax.clear()
@@ -93,6 +104,11 @@ def render_run(scenario, result, out: str, predictor=None, every: int = 1, fps: 
         status = ""
         if result.plans is not None and len(plan_steps):
             idx = int(np.searchsorted(plan_steps, k, side="right") - 1)
+            if idx >= 0 and int(plan_steps[idx]) in candidates:
+                c_states, c_prob = candidates[int(plan_steps[idx])]
+                for cs, cp in zip(c_states, c_prob, strict=True):
+                    ax.plot(cs[:, 0], cs[:, 1], "-", lw=0.6, alpha=0.8, zorder=35,
+                            color=cmap(norm(min(max(float(cp), 1e-6), 1.0))))
             if idx >= 0:
                 plan = result.plans[idx]
                 ax.plot(plan[:, 0], plan[:, 1], "-", color="tab:orange", lw=2, zorder=40)
