@@ -174,14 +174,22 @@ class Settings:
         """The effective config dataclass of planner ``name``."""
         table = _planner_table()
         if name not in table:
+            from riskplan.planning.registry import planner_names as registered
+
+            if name in registered():
+                return None  # registered by other code without a config dataclass: its own defaults
             raise ConfigError(f"unknown planner {name!r}; choose from {', '.join(table)}")
         default, _ = table[name]
         return apply(default, (self.doc.get("planners") or {}).get(name), f"planners.{name}")
 
     def build_planner(self, name: str):
         """A planner built from its effective configuration."""
-        cfg = self.planner_config(name)
-        return _planner_table()[name][1](cfg)
+        table = _planner_table()
+        if name not in table:
+            from riskplan.planning.registry import build_planner
+
+            return build_planner(name)
+        return table[name][1](self.planner_config(name))
 
     def sim_config(self, planner: str | None = None, **overrides):
         """The effective SimConfig (``replan_every`` from ``replan_every.<planner>`` if given there)."""
@@ -219,7 +227,8 @@ class Settings:
         for name in (self.doc.get("planners") or {}):
             self.planner_config(name)
         for name in planners:
-            self.planner_config(name)
+            if name in _planner_table():
+                self.planner_config(name)
         self.sim_config()
         self.road_config()
         self.build_predictor("ground-truth")

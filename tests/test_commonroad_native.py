@@ -212,3 +212,18 @@ def test_plan_loop_example_runs():
                        env=ENV, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "success" in r.stdout
+
+
+def test_commonroad_table_counts_both_verdicts():
+    from riskplan.report.tables import commonroad_table
+
+    def row(outcome, feasible, valid, cost):
+        return {"label": "p", "outcome": outcome, "feasible": feasible, "cr_valid": valid, "cr_cost": cost,
+                "cost_function": "WX1"}
+
+    rows = [row("success", True, True, 10.0), row("success", False, False, 99.0), row("collision", True, False, 5.0),
+            row("success", True, True, 30.0), row("success", True, None, float("nan")),
+            row("success", True, False, 1.0)]  # the last one disagrees
+    (e,) = commonroad_table(rows)
+    assert (e["runs"], e["success"], e["checked"], e["cr_valid"], e["agree"]) == (6, 5, 5, 2, 4)
+    assert e["cost_median"] == 20.0

@@ -75,6 +75,28 @@ def feasibility_table(rows: list[dict]) -> list[dict]:
     return out
 
 
+def commonroad_table(rows: list[dict]) -> list[dict]:
+    """Per label: success both ways and the CommonRoad benchmark cost.
+
+    ``success``: the project's judge (goal reached, no collision); ``cr_valid``: CommonRoad's
+    ``valid_solution`` (goal reached, no collision and a feasible trajectory), over the runs it
+    checked; ``agree``: runs where CommonRoad's verdict equals the judge's success with a feasible
+    trajectory; ``cost_median``: median ``cr_cost`` of the valid runs.
+    """
+    out = []
+    for lab in labels(rows):
+        sel = [r for r in rows if r["label"] == lab]
+        checked = [r for r in sel if r.get("cr_valid") is not None]
+        valid = [r for r in checked if r["cr_valid"]]
+        agree = sum(bool(r["cr_valid"]) == (r["outcome"] == "success" and bool(r.get("feasible"))) for r in checked)
+        costs = _finite(r.get("cr_cost") for r in valid)
+        out.append({"label": lab, "runs": len(sel), "success": sum(r["outcome"] == "success" for r in sel),
+                    "checked": len(checked), "cr_valid": len(valid), "agree": agree,
+                    "cost_median": float(np.median(costs)) if costs.size else math.nan,
+                    "cost_function": next((r.get("cost_function") for r in checked if r.get("cost_function")), "")})
+    return out
+
+
 def _finite(values) -> np.ndarray:
     arr = np.asarray([v for v in values if v is not None], dtype=float)
     return arr[np.isfinite(arr)]

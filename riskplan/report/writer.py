@@ -18,6 +18,7 @@ from riskplan.report.paper import (
 )
 from riskplan.report.tables import (
     box_stats,
+    commonroad_table,
     disagreements,
     feasibility_table,
     label_rows,
@@ -140,6 +141,20 @@ def write_report(directory: str | Path, reference_csv: str | Path | None = None,
     out += ["", "*Paper*: " + ", ".join(f"{k} {v}" for k, v in PAPER_FEASIBILITY.items()) + ".", ""]
     fig = figures.feasibility_bars(rows, directory / "fig_feasibility.png")
     out += [f"![feasibility]({fig.name})", ""]
+
+    # CommonRoad's own verdict
+    ct = commonroad_table(rows)
+    if any(e["checked"] for e in ct):
+        out += ["## CommonRoad validity and benchmark cost", "",
+                "Success both ways: the project's judge (goal reached, no collision) and CommonRoad's "
+                "`valid_solution` (goal reached, no collision *and* a feasible trajectory), with the median "
+                "CommonRoad benchmark cost of the valid runs; `agree`: runs where CommonRoad's verdict equals "
+                "judge success with a feasible trajectory.", ""]
+        out.append(_md(["planner", "runs", "success (judge)", "checked", "CommonRoad valid", "agree",
+                        "median cost"],
+                       [[e["label"], e["runs"], e["success"], e["checked"], e["cr_valid"], e["agree"],
+                         f"{e['cost_function']} {_f(e['cost_median'], 2)}"] for e in ct]))
+        out.append("")
 
     # planning time
     tt = timing_table(rows)
