@@ -20,6 +20,7 @@ ORDER = [
     ("primitives.md", "MP-RBFN: data set, accuracy, inference"),
     ("mprbfn_ablation.md", "MP-RBFN layout ablation (ridge only)"),
     ("bench.md", "Benchmark runner, Frenetix baseline and report"),
+    ("commonroad.md", "CommonRoad's official verdict against the project's judge"),
 ]
 
 
