@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from riskplan.planning.fallback import FallbackConfig
 from riskplan.planning.refine import RefineConfig
 
 
@@ -20,9 +21,17 @@ class SamplingConfig:
     dy : lateral sampling density [m] (2 m)
     dtheta : orientation sampling density around the path tangent [rad] (0.16 rad)
     n_theta_side : heading samples on each side of the tangent (ours: 2, i.e. 5 headings)
-    p_coll_max : goal-state collision threshold (Table "Parameter set": 0.01)
+    p_coll_max : collision threshold P_coll,max (Table "Parameter set": 0.01), applied to the goal
+        states and to the trajectory collision probability of the candidates (paper: "ranked using a
+        multi-objective cost and a risk threshold")
     keep_lowest : goal states kept when all exceed the threshold (paper: 100)
     ego_sigma : standard deviation of the ego position [m] in every risk evaluation (ours)
+    min_goals : goal states wanted per cycle (ours, 900: about 800 candidates after the network's
+        domain check): where the grid gives fewer (on-road, below
+        the threshold), dx and dy are shrunk by a common factor and the grid resampled
+    densify_rounds : resampling rounds at most; min_dx, min_dy : the finest densities [m]
+    footprint_margin : margin [m] the goal's footprint keeps from the lateral bounds (goals whose
+        footprint leaves them are dropped before the network query)
     """
 
     horizon: float = 3.0
@@ -34,13 +43,20 @@ class SamplingConfig:
     p_coll_max: float = 0.01
     keep_lowest: int = 100
     ego_sigma: float = 0.1
+    min_goals: int = 900
+    densify_rounds: int = 2
+    min_dx: float = 0.5
+    min_dy: float = 0.25
+    footprint_margin: float = 0.1
 
     def __post_init__(self) -> None:
-        for name in ("horizon", "dt", "dx", "dy", "dtheta", "ego_sigma"):
+        for name in ("horizon", "dt", "dx", "dy", "dtheta", "ego_sigma", "min_dx", "min_dy"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"SamplingConfig.{name} must be positive")
         if not 0 < self.p_coll_max < 1 or self.keep_lowest < 1 or self.n_theta_side < 0:
             raise ValueError("SamplingConfig needs 0 < p_coll_max < 1, keep_lowest >= 1, n_theta_side >= 0")
+        if self.min_goals < 0 or self.densify_rounds < 0:
+            raise ValueError("SamplingConfig needs min_goals >= 0 and densify_rounds >= 0")
 
     @property
     def n_steps(self) -> int:
@@ -59,8 +75,9 @@ class CostWeights:
     path, path_terminal : w_d = 1 (4), on the squared distance to the reference path
     orientation, orientation_terminal : w_theta = 1 (1), on (theta - theta_ref)^2
     collision : w_coll = 10, on C_coll = (100 P_c,zeta)^2
-    road : penalty per metre by which a footprint corner leaves the road bounds (ours; the paper
-        bounds only the goal states)
+    road : weight of the integral of the squared distance [m^2 s] by which a footprint corner leaves
+        the road bounds (ours; 0 by default: the hybrid planner rejects such candidates instead, and
+        ranks the least-off-road ones only when every candidate leaves the bounds)
     road_margin : margin kept from the road bounds by the footprint corners [m] (ours)
     """
 
@@ -73,7 +90,7 @@ class CostWeights:
     orientation: float = 1.0
     orientation_terminal: float = 1.0
     collision: float = 10.0
-    road: float = 1e4
+    road: float = 0.0
     road_margin: float = 0.1
 
 
@@ -101,6 +118,16 @@ class HybridConfig:
     goal_timing : re-aim the reference velocity every cycle at the middle of the goal's time
         interval (same caps; :mod:`riskplan.planning.timing`; beyond the paper, whose reference
         velocity comes from the global planner once)
+    risk_method : collision-probability model of the goal and trajectory risk ("exact", or the
+        approximations "mahalanobis" and "gl21" of the ablation); the fallback is always chosen
+        by the exact probability
+    use_threshold : apply P_coll,max (goal states and trajectories); False is the
+        ``hybrid-no-threshold`` ablation (the risk then enters only through the cost)
+    road_rescue : when every candidate leaves the lateral road bounds, those within this [m] of
+        the smallest excess are ranked (else none would be)
+    fallback : the family of fallback manoeuvres (:class:`riskplan.planning.fallback.FallbackConfig`)
+    warm_start : refine from the previous cycle's refined solution, shifted by the steps executed
+        since, where it starts at the observed state (else from the primitive)
     """
 
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
@@ -115,3 +142,16 @@ class HybridConfig:
     boundary_checks: int = 60
     boundary_min_contact: int = 10
     goal_timing: bool = False
+    risk_method: str = "exact"
+    use_threshold: bool = True
+    road_rescue: float = 0.25
+    fallback: FallbackConfig = field(default_factory=FallbackConfig)
+    warm_start: bool = False
+
+    def __post_init__(self) -> None:
+        from riskplan.planning.risk_eval import RISK_METHODS
+
+        if self.risk_method not in RISK_METHODS:
+            raise ValueError(f"HybridConfig.risk_method must be one of {', '.join(RISK_METHODS)}")
+        if self.road_rescue < 0 or self.refine_attempts < 1:
+            raise ValueError("HybridConfig needs road_rescue >= 0 and refine_attempts >= 1")

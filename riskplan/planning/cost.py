@@ -24,8 +24,9 @@ def cost_terms(states: np.ndarray, dt: float, road, p_coll: np.ndarray, weights:
     Returns
     -------
     dict of (C,) arrays: velocity, acceleration, jerk, path, orientation, collision, road
-    (each already multiplied by its weight) and ``total``. Integrals are Riemann sums over the
-    steps after the current one; terminal terms use the last state.
+    (each already multiplied by its weight) and ``total``; besides, not in the total,
+    ``road_excess`` (largest excess over the lateral road bounds [m]) and ``off_road`` (bool).
+    Integrals are Riemann sums over the steps after the current one; terminal terms use the last state.
     """
     w = weights
     x = states[:, 1:]
@@ -44,10 +45,12 @@ def cost_terms(states: np.ndarray, dt: float, road, p_coll: np.ndarray, weights:
         "path": w.path * dt * np.sum(d**2, -1) + w.path_terminal * d[:, -1] ** 2,
         "orientation": w.orientation * dt * np.sum(dth**2, -1) + w.orientation_terminal * dth[:, -1] ** 2,
         "collision": w.collision * (100.0 * np.asarray(p_coll)) ** 2,
-        "road": w.road * np.max(excess, -1),
+        "road": w.road * dt * np.sum(excess**2, -1),
     }
     terms["total"] = sum(terms.values())
-    terms["off_road"] = np.max(excess, -1) > 0.0  # not a cost: which candidates leave the road
+    # not costs: by how much and whether the candidates leave the road bounds
+    terms["road_excess"] = np.max(excess, -1)
+    terms["off_road"] = terms["road_excess"] > 0.0
     return terms
 
 

@@ -1,6 +1,16 @@
-"""The safe fallback every planner returns when nothing qualifies: brake along the path."""
+"""Fallback manoeuvres: what a planner returns when no candidate is acceptable.
+
+:func:`braking_trajectory` brakes along the path (or a laterally shifted copy of it).
+:func:`choose_fallback` picks, from a family of such manoeuvres (several braking profiles, keeping
+the current lateral position, returning to the reference path or changing to a neighbouring
+lane) plus any extra trajectories the planner offers (the lowest-risk network primitives), the
+one with the lowest exact collision probability among those that keep clear of the road
+boundary, and says which and why.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -11,8 +21,9 @@ from riskplan.vehicle.params import BMW_320I, VehicleParams
 
 
 def braking_trajectory(ego: np.ndarray, road, dt: float, n_steps: int, decel: float = 8.0,
-                       params: VehicleParams = BMW_320I) -> Trajectory:
-    """Brake at ``decel`` [m/s^2] to standstill while pure pursuit keeps the reference path.
+                       params: VehicleParams = BMW_320I, lateral_offset: float = 0.0) -> Trajectory:
+    """Brake at ``decel`` [m/s^2] to standstill while pure pursuit keeps the reference path
+    (shifted ``lateral_offset`` [m] to the left).
 
     Controls are clipped to the vehicle limits (steering rate, combined acceleration), so the
     result is executable by the model.
@@ -22,7 +33,7 @@ def braking_trajectory(ego: np.ndarray, road, dt: float, n_steps: int, decel: fl
     for _ in range(n_steps):
         v = state[2]
         s = float(road.project(state[None, :2])[0][0])
-        v_delta = pure_pursuit_steering_rate(state, road, s, params=params)
+        v_delta = pure_pursuit_steering_rate(state, road, s, params=params, lateral_offset=lateral_offset)
         a = -min(decel, params.a_max * longitudinal_room(state, params), v / dt)
         u = np.array([a, v_delta])
         nxt = rk4_step(state, u, dt, params)
@@ -31,3 +42,128 @@ def braking_trajectory(ego: np.ndarray, road, dt: float, n_steps: int, decel: fl
         controls.append(u)
         state = nxt
     return Trajectory(np.array(states), np.array(controls), dt)
+
+
+@dataclass(frozen=True)
+class FallbackConfig:
+    """The family of fallback manoeuvres (ours; the paper has no fallback).
+
+    Attributes
+    ----------
+    decels : braking decelerations [m/s^2], strongest first (the first is the tie-break winner)
+    lane_width : lateral shift of the lane-change options [m] (one lane to the left / right,
+        offered where the road's lateral bounds leave room for the vehicle)
+    primitives : lowest-risk network primitives offered besides the braking manoeuvres
+    tie_tol : options whose probability is within this of the lowest count as equally safe; the
+        first of them in family order (braking, strongest first, then primitives) is taken
+    """
+
+    decels: tuple[float, ...] = (8.0, 5.0, 2.5)
+    lane_width: float = 3.5
+    primitives: int = 5
+    tie_tol: float = 1e-4
+
+    def __post_init__(self) -> None:
+        if not self.decels or min(self.decels) < 0 or self.lane_width <= 0 or self.primitives < 0 \
+                or self.tie_tol < 0:
+            raise ValueError("FallbackConfig needs decels >= 0 (at least one), lane_width > 0, "
+                             "primitives >= 0, tie_tol >= 0")
+
+
+@dataclass
+class FallbackChoice:
+    """The chosen fallback and why.
+
+    Attributes
+    ----------
+    trajectory : the chosen manoeuvre
+    name : its name, e.g. "brake 8.0 m/s^2, keep position" or "primitive #3"
+    p_coll : its exact trajectory collision probability
+    clear : whether it keeps clear of the road boundary over the whole horizon
+    n_options : manoeuvres considered; n_touching : of them, those touching the road boundary
+    reason : one line (used in PlanResult.status)
+    """
+
+    trajectory: Trajectory
+    name: str
+    p_coll: float
+    clear: bool
+    n_options: int
+    n_touching: int
+    reason: str
+
+
+def fallback_family(ego: np.ndarray, road, dt: float, n_steps: int, config: FallbackConfig = FallbackConfig(),
+                    params: VehicleParams = BMW_320I) -> list[tuple[str, Trajectory]]:
+    """Braking manoeuvres: every deceleration of ``config`` while keeping the current lateral
+    position, returning to the reference path (where that differs by > 0.3 m) and changing one
+    lane left / right (where the road bounds at the ego leave room), in that order."""
+    ego = np.asarray(ego, dtype=float)
+    s0, d0 = road.project(ego[None, :2])
+    s0, d0 = float(s0[0]), float(d0[0])
+    lo, hi = road.lateral_bounds(np.array([s0, s0 + 15.0]), margin=0.5 * params.width)
+    targets = [(d0, "keep position")]
+    if abs(d0) > 0.3:
+        targets.append((0.0, "to the reference path"))
+    for sign, side in ((1.0, "left"), (-1.0, "right")):
+        d = d0 + sign * config.lane_width
+        if np.all(lo <= d) and np.all(d <= hi):
+            targets.append((d, f"lane change {side}"))
+    out = []
+    for decel in config.decels:
+        for d, label in targets:
+            out.append((f"brake {decel:.1f} m/s^2, {label}",
+                        braking_trajectory(ego, road, dt, n_steps, decel, params, lateral_offset=d)))
+    return out
+
+
+def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, first_contact: np.ndarray,
+                    tie_tol: float = 1e-4) -> tuple[int, str]:
+    """Index of the safest option and why.
+
+    Among the options clear of the road boundary (``first_contact < 0``) the one with the lowest
+    ``p_coll``; options within ``tie_tol`` of it are equally safe and the first in list order
+    wins. Where every option touches the boundary, the latest first contact wins (then the lowest
+    probability).
+
+    Parameters
+    ----------
+    options : (name, trajectory) pairs
+    p_coll : (K,) exact trajectory collision probabilities
+    first_contact : (K,) first step touching the road boundary, -1 where clear
+    """
+    p = np.asarray(p_coll, dtype=float)
+    fc = np.asarray(first_contact)
+    clear = fc < 0
+    if clear.any():
+        p_min = p[clear].min()
+        idx = int(np.flatnonzero(clear & (p <= p_min + tie_tol))[0])
+        why = f"lowest collision probability of the {int(clear.sum())} options clear of the road boundary"
+    else:
+        latest = fc.max()
+        cand = np.flatnonzero(fc == latest)
+        idx = int(cand[np.argmin(p[cand])])
+        why = f"every option touches the road boundary; this one latest (step {int(latest)})"
+    return idx, why
+
+
+def risk_checked_fallback(ego: np.ndarray, road, dt: float, n_steps: int, risk_fn, contact_fn,
+                          extra: list[tuple[str, Trajectory]] = (), config: FallbackConfig = FallbackConfig(),
+                          params: VehicleParams = BMW_320I) -> FallbackChoice:
+    """Build the family, evaluate it and choose (see :func:`choose_fallback`).
+
+    Parameters
+    ----------
+    risk_fn : (K, N + 1, 5) states -> (K,) exact trajectory collision probability
+    contact_fn : (N + 1, 5) states -> first step touching the road boundary, or -1
+    extra : further (name, trajectory) options, after the braking ones (e.g. network primitives)
+    """
+    options = fallback_family(ego, road, dt, n_steps, config, params) + list(extra)
+    states = np.stack([t.states for _, t in options])
+    p = np.asarray(risk_fn(states), dtype=float)
+    fc = np.array([contact_fn(t.states) for _, t in options])
+    idx, why = choose_fallback(options, p, fc, config.tie_tol)
+    name, traj = options[idx]
+    n_touch = int((fc >= 0).sum())
+    reason = f"{name} (P = {p[idx]:.2e}; {why}; {len(options)} options, {n_touch} touch the boundary)"
+    return FallbackChoice(traj, name, float(p[idx]), bool(fc[idx] < 0), len(options), n_touch, reason)

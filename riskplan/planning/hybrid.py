@@ -3,7 +3,9 @@
 One cycle: risk-aware goal states -> one batched MP-RBFN query -> exact trajectory collision
 probability -> cost ranking -> MPC refinement of the best candidate (acados + HPIPM), accepted
 only if the solver succeeds and the refined trajectory passes the limit check; else the next
-candidate, else a braking fallback. ``rbfn-only`` executes the selected primitive unrefined.
+candidate, else the risk-checked fallback (:func:`riskplan.planning.fallback.risk_checked_fallback`).
+Candidates whose trajectory collision probability exceeds P_coll,max, and those whose footprint
+leaves the lateral road bounds, are rejected before ranking. ``rbfn-only`` executes the selected primitive unrefined.
 """
 
 from __future__ import annotations
@@ -14,13 +16,14 @@ import numpy as np
 
 from riskplan.planning.config import HybridConfig
 from riskplan.planning.cost import cost_terms, road_excess
-from riskplan.planning.fallback import braking_trajectory
+from riskplan.planning.fallback import risk_checked_fallback
 from riskplan.planning.refine import build_refiner, controls_from_states
 from riskplan.planning.registry import register
 from riskplan.planning.risk_eval import footprint_centers, pose_risk, trajectory_risk
-from riskplan.planning.sampling import sample_goals
+from riskplan.planning.sampling import footprint_on_road, sample_goals
 from riskplan.planning.timing import GoalTiming, timed_road
 from riskplan.types import Observation, PlanResult, Trajectory
+from riskplan.vehicle.limits import check_limits
 from riskplan.vehicle.params import BMW_320I, VehicleParams
 
 
@@ -53,6 +56,7 @@ class HybridPlanner:
         self.refiner = refiner
         self._boundary = None  # the scenario's road boundary, set by reset()
         self._timing = None    # the goal's timing (config.goal_timing), set by reset()
+        self._last = None      # (time step, states, controls) of the last refined plan
         if self.refiner is None and config.use_refinement:
             self.refiner = build_refiner(config.refine_backend, config.refine, params)
 
@@ -60,6 +64,7 @@ class HybridPlanner:
         self._road = scenario.road
         self._boundary = getattr(scenario, "boundary", None) if self.config.check_road_boundary else None
         self._timing = GoalTiming.from_scenario(scenario) if self.config.goal_timing else None
+        self._last = None
 
     def _first_contact(self, states: np.ndarray) -> int:
         """First step at which the ego box along ``states`` (T, 5) (rear axle) touches the map's
@@ -69,9 +74,70 @@ class HybridPlanner:
         th = states[:, 4]
         return int(self._boundary.first_collision(footprint_centers(states[:, :2], th, self.params), th))
 
-    def _fallback(self, obs: Observation, reason: str, timings: dict, counts: dict) -> PlanResult:
-        traj = braking_trajectory(obs.ego, obs.road, obs.dt, self.config.sampling.n_steps, params=self.params)
-        return PlanResult(traj, f"fallback: {reason}", True, timings, counts)
+    def _fallback_contact(self, states: np.ndarray, road) -> int:
+        """First step of a fallback option touching the road boundary; without the map's boundary,
+        the first step a footprint corner leaves the lateral road bounds (-1: clear)."""
+        if self._boundary is not None:
+            return self._first_contact(states)
+        hit = np.flatnonzero(road_excess(states[None], road, 0.0, self.params)[0] > 0.0)
+        return int(hit[0]) + 1 if hit.size else -1
+
+    def _fallback(self, obs: Observation, road, reason: str, timings: dict, counts: dict, t0: float,
+                  states: np.ndarray | None = None, p_traj: np.ndarray | None = None,
+                  total: np.ndarray | None = None) -> PlanResult:
+        """The risk-checked fallback: the family of braking manoeuvres plus the lowest-risk
+        primitives (those within the vehicle limits where the planner refines), chosen by the exact
+        collision probability among those clear of the road boundary."""
+        cfg, p = self.config, self.params
+        tf = time.perf_counter()
+        extra = []
+        if states is not None and len(states) and cfg.fallback.primitives:
+            # lowest probability first, the cheaper first among equal ones
+            order = np.argsort(p_traj, kind="stable") if total is None else np.lexsort((total, p_traj))
+            for idx in order[: 4 * cfg.fallback.primitives]:
+                if len(extra) >= cfg.fallback.primitives:
+                    break
+                u = controls_from_states(states[idx], obs.dt)
+                if cfg.use_refinement and not check_limits(states[idx], u, p, tol=1e-6).ok:
+                    continue
+                extra.append((f"primitive #{int(idx)}", Trajectory(states[idx], u, obs.dt)))
+        pred = obs.predictions
+
+        def risk(x):
+            return trajectory_risk(x, pred, cfg.sampling.ego_sigma, p, "exact")[0]
+
+        choice = risk_checked_fallback(np.asarray(obs.ego, float), road, obs.dt, cfg.sampling.n_steps, risk,
+                                       lambda x: self._fallback_contact(x, road), extra, cfg.fallback, p)
+        counts["fallback_options"] = choice.n_options
+        counts["fallback_touching"] = choice.n_touching
+        counts["fallback_primitive"] = int(choice.name.startswith("primitive"))
+        timings["fallback"] = time.perf_counter() - tf
+        timings["total"] = time.perf_counter() - t0
+        return PlanResult(choice.trajectory, f"fallback: {reason}; risk-checked: {choice.reason}", True,
+                          timings, counts)
+
+    def _goals(self, ego: np.ndarray, road, pred, counts: dict):
+        """Goal states on the road grid whose footprint is on the road, densified until at least
+        ``min_goals`` are below the threshold (or the rounds or densities are exhausted), and
+        their risk."""
+        sc, p, cfg = self.config.sampling, self.params, self.config
+        dx, dy = sc.dx, sc.dy
+        for rnd in range(sc.densify_rounds + 1):
+            goals = sample_goals(ego, road, dx, dy, sc.dtheta, sc.n_theta_side, sc.horizon, p)
+            n_grid = len(goals)
+            on = footprint_on_road(goals, road, sc.footprint_margin, p)
+            if on.any():  # a road narrower than the car: keep the grid, the candidates' check decides
+                goals = goals.subset(np.flatnonzero(on))
+            p_goal = pose_risk(goals.xy, goals.theta, pred, sc.n_steps, sc.ego_sigma, p, cfg.risk_method)
+            n_ok = int((p_goal <= sc.p_coll_max).sum()) if cfg.use_threshold else len(goals)
+            if n_ok >= sc.min_goals or rnd == sc.densify_rounds or (dx <= sc.min_dx and dy <= sc.min_dy):
+                break
+            f = min(3.0, 1.05 * np.sqrt(sc.min_goals / max(n_ok, 1)))
+            dx, dy = max(sc.min_dx, dx / f), max(sc.min_dy, dy / f)
+        counts["goals_sampled"] = n_grid
+        counts["rejected_goal_road"] = n_grid - len(goals)
+        counts["grid_rounds"] = rnd + 1
+        return goals, p_goal
 
     def plan(self, obs: Observation) -> PlanResult:
         cfg, sc = self.config, self.config.sampling
@@ -81,20 +147,16 @@ class HybridPlanner:
         timings: dict[str, float] = {}
         counts: dict[str, int] = {}
         t0 = time.perf_counter()
-        goals = sample_goals(ego, road, sc.dx, sc.dy, sc.dtheta, sc.n_theta_side, sc.horizon, p)
-        counts["goals_sampled"] = len(goals)
-        t1 = time.perf_counter()
-        timings["sampling"] = t1 - t0
-        p_goal = pose_risk(goals.xy, goals.theta, obs.predictions, sc.n_steps, sc.ego_sigma, p)
-        keep = p_goal <= sc.p_coll_max
+        goals, p_goal = self._goals(ego, road, obs.predictions, counts)
+        t2 = time.perf_counter()
+        timings["sampling"] = t2 - t0  # grid, footprint check and goal risk (densification rounds)
+        keep = p_goal <= sc.p_coll_max if cfg.use_threshold else np.ones(len(goals), bool)
         counts["rejected_risk"] = int((~keep).sum())
         if not keep.any():
             keep = np.zeros(len(goals), bool)
             keep[np.argsort(p_goal, kind="stable")[: sc.keep_lowest]] = True
             counts["kept_lowest"] = int(keep.sum())
         goals = goals.subset(np.flatnonzero(keep))
-        t2 = time.perf_counter()
-        timings["goal_risk"] = t2 - t1
         q = np.empty((len(goals), 8))
         q[:, :5] = [ego[0], ego[1], ego[4], ego[2], ego[3]]
         q[:, 5:7] = goals.xy
@@ -106,22 +168,42 @@ class HybridPlanner:
         t3 = time.perf_counter()
         timings["inference"] = t3 - t2
         if states.shape[0] == 0:
-            timings["total"] = time.perf_counter() - t0
-            return self._fallback(obs, "no goal state inside the MP-RBFN training domain", timings, counts)
+            return self._fallback(obs, road, "no goal state inside the MP-RBFN training domain", timings,
+                                  counts, t0)
         states[:, 0] = ego  # the primitive starts exactly at the observed state
         counts["candidates"] = int(states.shape[0])
-        p_traj, _ = trajectory_risk(states, obs.predictions, sc.ego_sigma, p)
+        p_traj, _ = trajectory_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)
         t4 = time.perf_counter()
         timings["risk"] = t4 - t3
         terms = cost_terms(states, obs.dt, road, p_traj, cfg.cost, p)
-        order = np.argsort(terms["total"], kind="stable")
-        counts["rejected_road"] = int(terms["off_road"].sum())
+        # the risk threshold on the trajectory collision probability (paper: candidates are ranked
+        # "using a multi-objective cost and a risk threshold"), then the lateral road bounds
+        ok = np.ones(len(states), bool)
+        if cfg.use_threshold:
+            ok = p_traj <= sc.p_coll_max
+        counts["rejected_traj_risk"] = int((~ok).sum())
+        off = terms["off_road"]
+        counts["off_road"] = int(off.sum())
+        if (ok & ~off).any():
+            counts["rejected_road"] = int((ok & off).sum())
+            ok &= ~off
+        elif ok.any():  # every acceptable candidate leaves the bounds: rank the least-off-road ones
+            ex = terms["road_excess"]
+            rescued = ok & (ex <= ex[ok].min() + cfg.road_rescue)
+            counts["rejected_road"] = int((ok & ~rescued).sum())
+            counts["kept_least_off_road"] = int(rescued.sum())
+            ok = rescued
         t5 = time.perf_counter()
         timings["cost"] = t5 - t4
+        if not ok.any():
+            return self._fallback(obs, road, f"all {len(states)} candidates above P_coll,max = {sc.p_coll_max:g} "
+                                  f"(lowest {p_traj.min():.2e})", timings, counts, t0, states, p_traj, terms["total"])
+        acceptable = np.flatnonzero(ok)
+        order = acceptable[np.argsort(terms["total"][acceptable], kind="stable")]
         # candidates in cost order whose primitive keeps clear of the map's road boundary (at most
         # boundary_checks of them are checked); if none does, those whose first contact is latest,
         # if it is at least boundary_min_contact steps ahead (replanning goes on before it); else
-        # the braking fallback
+        # the fallback
         cands, touching = [], []
         for idx in order[: cfg.boundary_checks]:
             if len(cands) >= cfg.refine_attempts:
@@ -140,9 +222,9 @@ class HybridPlanner:
         t6 = time.perf_counter()
         timings["boundary"] = t6 - t5
         if not cands:
-            timings["total"] = time.perf_counter() - t0
-            return self._fallback(obs, f"the {len(touching)} cheapest candidates touch the road boundary "
-                                  f"within {cfg.boundary_min_contact} steps", timings, counts)
+            return self._fallback(obs, road, f"the {len(touching)} cheapest candidates touch the road boundary "
+                                  f"within {cfg.boundary_min_contact} steps", timings, counts, t0, states, p_traj,
+                                  terms["total"])
         late = "" if min_contact < 0 else ", touches the road boundary late: replanning before it"
         if not cfg.use_refinement:
             best = states[cands[0]]
@@ -152,7 +234,7 @@ class HybridPlanner:
         failures = 0
         status = ""
         for idx in cands:
-            res = self.refiner.refine(ego, states[idx])
+            res = self._refine(ego, states[idx], obs)
             if not res.success:
                 failures += 1
                 status = res.status
@@ -171,12 +253,18 @@ class HybridPlanner:
             timings["refinement"] = time.perf_counter() - t6
             timings["total"] = time.perf_counter() - t0
             counts["rejected_refinement"] = failures
+            self._last = (obs.time_step, res.states, res.controls)
             traj = Trajectory(res.states, res.controls, obs.dt)
             return PlanResult(traj, f"ok (P = {p_traj[idx]:.2e}, {res.status}{late})", False, timings, counts)
         timings["refinement"] = time.perf_counter() - t6
         counts["rejected_refinement"] = failures
-        timings["total"] = time.perf_counter() - t0
-        return self._fallback(obs, f"refinement failed for {failures} candidates ({status})", timings, counts)
+        self._last = None
+        return self._fallback(obs, road, f"refinement failed for {failures} candidates ({status})", timings,
+                              counts, t0, states, p_traj, terms["total"])
+
+    def _refine(self, ego: np.ndarray, ref_states: np.ndarray, obs: Observation):
+        """Refine one primitive (warm-started from the previous cycle's solution where enabled)."""
+        return self.refiner.refine(ego, ref_states)
 
 
 def _hybrid():
@@ -191,6 +279,22 @@ def _hybrid_timed():
     return HybridPlanner(HybridConfig(goal_timing=True), name="hybrid-timed")
 
 
+def _hybrid_mahalanobis():
+    return HybridPlanner(HybridConfig(risk_method="mahalanobis"), name="hybrid-mahalanobis")
+
+
+def _hybrid_gl21():
+    return HybridPlanner(HybridConfig(risk_method="gl21"), name="hybrid-gl21")
+
+
+def _hybrid_no_threshold():
+    return HybridPlanner(HybridConfig(use_threshold=False), name="hybrid-no-threshold")
+
+
 register("hybrid", _hybrid)
 register("rbfn-only", _rbfn_only)
 register("hybrid-timed", _hybrid_timed)
+# ablations: identical to ``hybrid`` except the one thing named
+register("hybrid-mahalanobis", _hybrid_mahalanobis)
+register("hybrid-gl21", _hybrid_gl21)
+register("hybrid-no-threshold", _hybrid_no_threshold)

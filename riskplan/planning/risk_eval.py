@@ -9,6 +9,30 @@ from riskplan.vehicle.params import BMW_320I, VehicleParams
 
 _FAR = 1e7  # where an obstacle does not exist, put it far away: the pruning bound skips the pair
 
+RISK_METHODS = ("exact", "mahalanobis", "gl21")
+"""Collision-probability models: the exact closed form (:func:`riskplan.risk.collision_probability`),
+the Mahalanobis point-density approximation and the published 21-node Gauss-Legendre quadrature
+(:mod:`riskplan.risk.approx`)."""
+
+
+def _probability_fn(method: str):
+    if method == "exact":
+        from riskplan.risk import collision_probability
+
+        return collision_probability
+    if method == "mahalanobis":
+        from riskplan.risk.approx import mahalanobis_probability
+
+        return mahalanobis_probability
+    if method == "gl21":
+        from riskplan.risk.approx import gauss_legendre_probability
+
+        def gl21(*args, validate=False):
+            return np.clip(gauss_legendre_probability(*args, validate=validate, prune=True), 0.0, 1.0)
+
+        return gl21
+    raise ValueError(f"unknown risk method {method!r}; choose from {', '.join(RISK_METHODS)}")
+
 
 def footprint_centers(xy: np.ndarray, theta: np.ndarray, params: VehicleParams = BMW_320I) -> np.ndarray:
     """Footprint centres (..., 2) [m] of rear-axle poses (..., 2), (...)."""
@@ -16,19 +40,19 @@ def footprint_centers(xy: np.ndarray, theta: np.ndarray, params: VehicleParams =
 
 
 def pose_risk(xy: np.ndarray, theta: np.ndarray, pred: Predictions, step: int, ego_sigma: float,
-              params: VehicleParams = BMW_320I) -> np.ndarray:
+              params: VehicleParams = BMW_320I, method: str = "exact") -> np.ndarray:
     """Max over obstacles of the collision probability of rear-axle poses at prediction ``step``.
 
     Parameters
     ----------
     xy : (G, 2), theta : (G,) rear-axle poses
+    method : one of :data:`RISK_METHODS`
 
     Returns
     -------
     (G,) probabilities
     """
-    from riskplan.risk import collision_probability
-
+    collision_probability = _probability_fn(method)
     g = xy.shape[0]
     if pred.n_obstacles == 0 or g == 0:
         return np.zeros(g)
@@ -43,20 +67,20 @@ def pose_risk(xy: np.ndarray, theta: np.ndarray, pred: Predictions, step: int, e
 
 
 def trajectory_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
-                    params: VehicleParams = BMW_320I) -> tuple[np.ndarray, np.ndarray]:
+                    params: VehicleParams = BMW_320I, method: str = "exact") -> tuple[np.ndarray, np.ndarray]:
     """Trajectory collision probability P_c,zeta = max over steps and obstacles.
 
     Parameters
     ----------
     states : (C, N + 1, 5) candidate states; step k is matched with prediction step k
+    method : one of :data:`RISK_METHODS`
 
     Returns
     -------
     p_traj : (C,) max over steps 1..N and obstacles
     p_steps : (C, N) max over obstacles per step
     """
-    from riskplan.risk import collision_probability
-
+    collision_probability = _probability_fn(method)
     c, n1 = states.shape[:2]
     if pred.n_obstacles == 0:
         return np.zeros(c), np.zeros((c, n1 - 1))

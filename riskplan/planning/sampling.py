@@ -96,3 +96,31 @@ def sample_goals(ego: np.ndarray, road, dx: float, dy: float, dtheta: float, n_t
     # keep the goal heading continuous with the ego heading (the network's theta_f is relative)
     theta = ego[4] + wrap_angle(theta - ego[4])
     return GoalSet(xy, theta, s_g, d_g)
+
+
+def footprint_corners(xy: np.ndarray, theta: np.ndarray, params: VehicleParams = BMW_320I) -> np.ndarray:
+    """The four footprint corners (4, ..., 2) [m] of rear-axle poses ``xy`` (..., 2), ``theta`` (...)."""
+    c, sn = np.cos(theta), np.sin(theta)
+    front = params.rear_axle_to_center + 0.5 * params.length
+    rear = params.rear_axle_to_center - 0.5 * params.length
+    half = 0.5 * params.width
+    return np.stack([xy + np.stack([lon * c - lat * sn, lon * sn + lat * c], -1)
+                     for lon, lat in ((front, half), (front, -half), (rear, half), (rear, -half))])
+
+
+def footprint_on_road(goals: GoalSet, road, margin: float, params: VehicleParams = BMW_320I) -> np.ndarray:
+    """Whether each goal's whole footprint lies inside the road's lateral bounds less ``margin``.
+
+    The goal grid bounds only the rear axle (paper eq. y_min, y_max shrunk by half the width); a
+    goal near the bound whose heading points outwards has its front corners off the road, and so
+    has every primitive ending there. The corners are projected onto the path themselves.
+
+    Returns
+    -------
+    (G,) bool
+    """
+    if len(goals) == 0:
+        return np.zeros(0, bool)
+    s_c, d_c = road.project(footprint_corners(goals.xy, goals.theta, params))  # (4, G)
+    lo, hi = road.lateral_bounds(s_c, margin=margin)
+    return np.all((d_c >= lo) & (d_c <= hi), axis=0)

@@ -12,7 +12,8 @@ from riskplan.vehicle.params import BMW_320I, VehicleParams
 
 def pure_pursuit_steering_rate(state: np.ndarray, road, s_ego: float, lookahead_min: float = 4.0,
                                lookahead_gain: float = 0.8, lat_acc_fraction: float = 0.9,
-                               response: float = 0.3, params: VehicleParams = BMW_320I) -> float:
+                               response: float = 0.3, params: VehicleParams = BMW_320I,
+                               lateral_offset: float = 0.0) -> float:
     """Steering rate [rad/s] towards the pure-pursuit angle on the reference path.
 
     Parameters
@@ -21,10 +22,14 @@ def pure_pursuit_steering_rate(state: np.ndarray, road, s_ego: float, lookahead_
     lookahead_min, lookahead_gain : lookahead = min + gain * v [m], [s]
     lat_acc_fraction : share of a_lat_max the commanded angle may use
     response : time constant of the steering-rate command [s]
+    lateral_offset : track the path shifted by this much to the left [m] (0: the path itself)
     """
     x, y, v, delta, theta = state
     lookahead = lookahead_min + lookahead_gain * v
-    target, _ = road.pose_at(s_ego + lookahead)
+    if lateral_offset:
+        target = road.to_global(np.asarray(s_ego + lookahead), np.asarray(lateral_offset))
+    else:
+        target, _ = road.pose_at(s_ego + lookahead)
     alpha = math.atan2(target[1] - y, target[0] - x) - theta
     delta_des = math.atan2(2.0 * params.wheelbase * math.sin(alpha), lookahead)
     tan_lim = lat_acc_fraction * params.a_lat_max * params.wheelbase / max(v * v, 1e-6)
