@@ -7,12 +7,12 @@ import os
 
 import numpy as np
 import pytest
+from shapely.geometry import Polygon
 
 from riskplan.planning.config import HybridConfig, SamplingConfig
 from riskplan.planning.hybrid import HybridPlanner
 from riskplan.planning.refine import RefineResult
-from riskplan.planning.risk_eval import pose_risk
-from riskplan.planning.sampling import sample_goals
+from riskplan.planning.sampling import footprint_on_road, sample_goals
 from riskplan.scenario import load_scenario
 from riskplan.scenario.prediction import build_predictor
 from riskplan.sim import SimConfig, simulate
@@ -74,17 +74,34 @@ def test_crossing_obstacle_with_rising_uncertainty_is_yielded_to(tmp_path, plann
     assert res.states[k, 0] < blind.states[k, 0] - 2.0
 
 
-def test_threshold_rejects_risky_goals_and_keeps_the_rest(tmp_path, planner):
+def _footprint_polygon(x, y, theta, length, width, ahead=0.0):
+    c, sn = np.cos(theta), np.sin(theta)
+    cx, cy = x + ahead * c, y + ahead * sn
+    return Polygon([(cx + lo * c - la * sn, cy + lo * sn + la * c)
+                    for lo, la in ((length / 2, width / 2), (length / 2, -width / 2),
+                                   (-length / 2, -width / 2), (-length / 2, width / 2))])
+
+
+def test_threshold_rejects_risky_goals_and_keeps_the_rest(tmp_path, model):
+    """Goal states whose footprint overlaps the parked car (P ~ 1) must be rejected, those 2 m or
+    more from it (P ~ 0 at these uncertainties) kept: the count is bracketed by shapely geometry."""
     sc = _scene(tmp_path, static_obstacles=[(45.0, 0.0)])
     obs = _obs(sc)
-    res = planner.plan(obs)
+    cfg = HybridConfig(sampling=SamplingConfig(min_goals=0))  # one grid, no densification
+    res = HybridPlanner(cfg, model=model).plan(obs)
     c = res.counts
     assert c["rejected_risk"] > 0 and "kept_lowest" not in c
-    assert c["goals_sampled"] == c["rejected_risk"] + c["rejected_domain"] + c["candidates"]
-    cfg = planner.config.sampling
-    goals = sample_goals(obs.ego, sc.road, cfg.dx, cfg.dy, cfg.dtheta, cfg.n_theta_side, cfg.horizon)
-    risk = pose_risk(goals.xy, goals.theta, obs.predictions, cfg.n_steps, cfg.ego_sigma)
-    assert int((risk > cfg.p_coll_max).sum()) == c["rejected_risk"]
+    assert c["goals_sampled"] == c["rejected_goal_road"] + c["rejected_risk"] + c["rejected_domain"] + c["candidates"]
+    sp = cfg.sampling
+    goals = sample_goals(obs.ego, sc.road, sp.dx, sp.dy, sp.dtheta, sp.n_theta_side, sp.horizon)
+    goals = goals.subset(np.flatnonzero(footprint_on_road(goals, sc.road, sp.footprint_margin)))
+    car = _footprint_polygon(45.0, 0.0, 0.0, *sc.obstacles.size[0])
+    p = BMW_320I
+    feet = [_footprint_polygon(x, y, th, p.length, p.width, p.rear_axle_to_center)
+            for (x, y), th in zip(goals.xy, goals.theta, strict=True)]
+    overlapping = sum(f.intersects(car) for f in feet)
+    near = sum(f.distance(car) < 2.0 for f in feet)
+    assert 0 < overlapping <= c["rejected_risk"] <= near
 
 
 def test_keep_lowest_when_every_goal_is_risky(tmp_path, model):
@@ -173,10 +190,97 @@ def test_trajectories_touching_the_road_boundary_are_not_returned(tmp_path, mode
     planner.reset(dataclasses.replace(sc, boundary=wall))
     res = planner.plan(_obs(sc))
     assert wall.calls > 0 and res.counts["rejected_boundary"] > 0
-    if not res.fallback:
-        y = res.trajectory.states[:, 1]
-        late = np.flatnonzero(y > 0.9)
-        assert late.size == 0 or (late[0] >= HybridConfig().boundary_min_contact and "late" in res.status)
+    # braking behind the parked car keeps right of the wall: a plan (not the fallback) exists
+    assert not res.fallback, res.status
+    y = res.trajectory.states[:, 1]
+    late = np.flatnonzero(y > 0.9)
+    assert late.size == 0 or (late[0] >= HybridConfig().boundary_min_contact and "late" in res.status)
     planner.reset(sc)                                       # the real boundary: the swerve is fine
     res = planner.plan(_obs(sc))
     assert res.counts["rejected_boundary"] == 0
+
+
+def test_every_candidate_above_the_threshold_gives_the_risk_checked_fallback(tmp_path, model):
+    """A huge uncertainty beside the ego and a tiny threshold make every candidate risky: the
+    planner returns a fallback, says it was risk-checked, and its probability is the lowest of the
+    fallback family (checked here step by step with the plain closed form)."""
+    from riskplan.planning.fallback import fallback_family
+    from riskplan.risk import collision_probability
+    from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
+
+    sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
+                                             + np.outer(np.arange(120), [1.0, 0, 0, 0])])
+    pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
+    obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
+    cfg = HybridConfig(sampling=SamplingConfig(p_coll_max=1e-6, min_goals=0))
+    res = HybridPlanner(cfg, model=model).plan(obs)
+    assert res.fallback and "above P_coll,max" in res.status and "risk-checked" in res.status
+    assert res.counts["rejected_traj_risk"] == res.counts["candidates"] > 0
+    assert res.counts["fallback_options"] >= 6
+
+    def p_of(states):
+        p = BMW_320I
+        best = 0.0
+        for k in range(1, states.shape[0]):
+            c = states[k, :2] + p.rear_axle_to_center * np.array([np.cos(states[k, 4]), np.sin(states[k, 4])])
+            val = collision_probability(c, states[k, 4], 0.01 * np.eye(2), np.array(p.size), pred.xy[0, k],
+                                        pred.heading[0, k], pred.cov[0, k], pred.size[0])
+            best = max(best, float(val))
+        return best
+
+    chosen = p_of(res.trajectory.states)
+    family = [p_of(t.states) for _, t in fallback_family(obs.ego, sc.road, sc.dt, 30)]
+    assert chosen <= min(family) + 1e-4
+    assert check_limits(res.trajectory.states, res.trajectory.controls).ok
+
+
+def test_no_threshold_variant_rejects_nothing_by_risk(tmp_path, model):
+    sc = _scene(tmp_path, static_obstacles=[(40.0, 0.0)])
+    obs = _obs(sc)
+    with_t = HybridPlanner(HybridConfig(use_refinement=False), model=model).plan(obs)
+    without = HybridPlanner(HybridConfig(use_refinement=False, use_threshold=False), model=model).plan(obs)
+    assert with_t.counts["rejected_traj_risk"] > 0 and with_t.counts["rejected_risk"] > 0
+    assert without.counts["rejected_traj_risk"] == 0 and without.counts["rejected_risk"] == 0
+    assert without.counts["candidates"] > with_t.counts["candidates"]
+
+
+def test_a_clear_majority_of_candidates_stays_on_the_road(tmp_path, model):
+    sc = _scene(tmp_path)
+    res = HybridPlanner(HybridConfig(use_refinement=False), model=model).plan(_obs(sc))
+    c = res.counts
+    assert c["candidates"] >= 800                     # densified: the base grid gives far fewer
+    assert c["grid_rounds"] > 1
+    assert c["off_road"] < 0.3 * c["candidates"]
+
+
+@pytest.mark.parametrize("name,field,value", [("hybrid-mahalanobis", "risk_method", "mahalanobis"),
+                                              ("hybrid-gl21", "risk_method", "gl21"),
+                                              ("hybrid-no-threshold", "use_threshold", False)])
+def test_ablation_variants_differ_from_hybrid_only_in_the_named_thing(name, field, value):
+    from riskplan.planning.hybrid import _hybrid_gl21, _hybrid_mahalanobis, _hybrid_no_threshold
+    from riskplan.planning.registry import PLANNERS, build_planner, planner_names
+
+    assert name in planner_names()
+    factory = {"hybrid-mahalanobis": _hybrid_mahalanobis, "hybrid-gl21": _hybrid_gl21,
+               "hybrid-no-threshold": _hybrid_no_threshold}[name]
+    assert PLANNERS[name] is factory
+    planner = build_planner(name)
+    seen = {"config": planner.config, "name": planner.name}
+    cfg = seen["config"]
+    assert seen["name"] == name and getattr(cfg, field) == value
+    assert dataclasses.replace(cfg, **{field: getattr(HybridConfig(), field)}) == HybridConfig()
+
+
+def test_mahalanobis_variant_changes_only_the_risk_values(tmp_path, model):
+    sc = _scene(tmp_path, static_obstacles=[(40.0, 0.5)])
+    obs = _obs(sc)
+    exact = HybridPlanner(HybridConfig(use_refinement=False), model=model).plan(obs)
+    maha = HybridPlanner(HybridConfig(use_refinement=False, risk_method="mahalanobis"), model=model).plan(obs)
+    assert exact.counts["goals_sampled"] == maha.counts["goals_sampled"]   # same grid before the risk
+    assert exact.counts["rejected_goal_road"] == maha.counts["rejected_goal_road"]
+    assert exact.counts["rejected_risk"] != maha.counts["rejected_risk"]
+    # without obstacles both models give zero risk: the plans are identical
+    free = _obs(_scene(tmp_path))
+    a = HybridPlanner(HybridConfig(use_refinement=False), model=model).plan(free)
+    b = HybridPlanner(HybridConfig(use_refinement=False, risk_method="mahalanobis"), model=model).plan(free)
+    np.testing.assert_array_equal(a.trajectory.states, b.trajectory.states)

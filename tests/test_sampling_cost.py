@@ -8,7 +8,7 @@ import shapely
 
 from riskplan.planning.config import CostWeights
 from riskplan.planning.cost import cost_terms
-from riskplan.planning.sampling import longitudinal_bounds, sample_goals
+from riskplan.planning.sampling import footprint_on_road, longitudinal_bounds, sample_goals
 from riskplan.scenario.road import RoadModel, lateral_clearance, resample_polyline
 from riskplan.vehicle import BMW_320I
 
@@ -78,11 +78,31 @@ def test_cost_terms_zero_for_perfect_tracking_and_closed_form_offsets():
     assert not terms["off_road"].any()
 
 
-def test_leaving_the_road_is_penalised():
+def test_leaving_the_road_is_flagged_and_costed_on_the_papers_scale():
     road = _road()
     states = np.zeros((1, 31, 5))
     states[0, :, 0] = np.linspace(0, 30, 31)
     states[0, :, 1] = np.linspace(0, -3.0, 31)  # drifts across the right edge (-1.75)
     states[0, :, 2] = 10.0
     terms = cost_terms(states, 0.1, road, np.zeros(1))
-    assert terms["off_road"][0] and terms["road"][0] > 1e3
+    # the right corners (rear axle y - 0.9 m, heading ~ -0.1 rad) leave -1.75 + 0.1 m margin
+    y_corner = states[0, 1:, 1] - P.width / 2 * np.cos(np.arctan2(-3.0, 30.0))
+    expect = np.max(np.maximum(-1.65 - y_corner, 0.0))
+    assert terms["off_road"][0] and terms["road_excess"][0] == pytest.approx(expect, abs=0.15)
+    assert terms["road"][0] == 0.0 and terms["total"][0] < 1e3       # default: a rejection, not a cost
+    w = CostWeights(road=10.0)
+    costed = cost_terms(states, 0.1, road, np.zeros(1), w)
+    assert 0.0 < costed["road"][0] < 10.0 * 3.0 * expect**2 + 1e-9
+
+
+def test_footprint_filter_drops_goals_whose_corners_leave_the_road():
+    road = _road()
+    ego = np.array([10.0, 0.0, 10.0, 0.0, 0.0])
+    g = sample_goals(ego, road, dx=2.0, dy=2.0, dtheta=0.16, n_theta_side=2, horizon=3.0)
+    on = footprint_on_road(g, road, margin=0.1)
+    # oracle: the corners of each goal's footprint, by hand, against the road edges -1.75 / 5.25
+    th = g.theta - road.heading_at(g.s)
+    front, rear, half = P.rear_axle_to_center + P.length / 2, P.rear_axle_to_center - P.length / 2, P.width / 2
+    ys = [g.d + lon * np.sin(th) + lat * np.cos(th) for lon in (front, rear) for lat in (half, -half)]
+    inside = np.all([(y >= -1.75 + 0.1 - 1e-6) & (y <= 5.25 - 0.1 + 1e-6) for y in ys], axis=0)
+    assert on.sum() < len(g) and np.array_equal(on, inside)
