@@ -114,9 +114,14 @@ def test_keep_lowest_when_every_goal_is_risky(tmp_path, model):
     obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
     cfg = HybridConfig(sampling=SamplingConfig(p_coll_max=1e-6))
     res = HybridPlanner(cfg, model=model).plan(obs)
-    assert res.counts["kept_lowest"] == min(100, res.counts["goals_sampled"])
-    assert res.counts["rejected_risk"] == res.counts["goals_sampled"]
-    assert not res.fallback
+    c = res.counts
+    assert c["kept_lowest"] == min(100, c["goals_sampled"] - c["rejected_goal_road"])
+    assert c["rejected_risk"] == c["goals_sampled"] - c["rejected_goal_road"]
+    assert c["grid_rounds"] == 1                    # nothing below the threshold: no densification
+    # the kept goals give candidates, but every one is above the threshold too: the fallback
+    # chooses among braking manoeuvres and these lowest-risk primitives
+    assert c["rejected_traj_risk"] == c["candidates"] > 0
+    assert res.fallback and "risk-checked" in res.status
 
 
 def test_refined_trajectory_satisfies_all_limits(tmp_path, planner):
@@ -135,7 +140,7 @@ class _FailingRefiner:
     def __init__(self):
         self.calls = 0
 
-    def refine(self, x0, ref_states, ref_controls=None):
+    def refine(self, x0, ref_states, ref_controls=None, a_prev=None):
         self.calls += 1
         return RefineResult(ref_states, np.zeros((30, 2)), False, "injected failure", 0.0)
 

@@ -74,3 +74,25 @@ def test_exact_reference_is_reproduced():
 def test_unknown_backend():
     with pytest.raises(ValueError, match="unknown refinement backend"):
         build_refiner("nope")
+
+
+def test_jerk_term_smooths_a_jerky_reference_and_matches_ipopt(tight):
+    """A reference whose acceleration alternates +-1.5 m/s^2 every step: the refined accelerations
+    jump far less (mean |da/dt| at most half the reference's), the first one leans towards the
+    acceleration executed before (a_prev), and acados agrees with IPOPT on the same OCP."""
+    acados, ipopt = tight
+    x0 = np.array([0.0, 0.0, 10.0, 0.0, 0.0])
+    u = np.zeros((30, 2))
+    u[:, 0] = 1.5 * (-1.0) ** np.arange(30)
+    ref = rollout(x0, u, 0.1)
+    a = acados.refine(x0, ref, u, a_prev=-3.0)
+    b = ipopt.refine(x0, ref, u, a_prev=-3.0)
+    assert a.success and b.success, (a.status, b.status)
+    np.testing.assert_allclose(a.controls, b.controls, atol=1e-5)
+    jerk_ref = np.abs(np.diff(u[:, 0])).mean() / 0.1
+    jerk_ref_free = np.abs(np.diff(a.controls[:, 0])).mean() / 0.1
+    assert jerk_ref_free < 0.5 * jerk_ref
+    free = acados.refine(x0, ref, u)              # a_prev = the reference's first, +1.5
+    assert a.controls[0, 0] < free.controls[0, 0]
+    no_jerk = AcadosRefiner(RefineConfig(tol=1e-9, max_iter=100, jerk_weight=0.0)).refine(x0, ref, u)
+    assert np.abs(np.diff(no_jerk.controls[:, 0])).mean() > np.abs(np.diff(free.controls[:, 0])).mean()

@@ -126,8 +126,6 @@ class HybridConfig:
     road_rescue : when every candidate leaves the lateral road bounds, those within this [m] of
         the smallest excess are ranked (else none would be)
     fallback : the family of fallback manoeuvres (:class:`riskplan.planning.fallback.FallbackConfig`)
-    warm_start : refine from the previous cycle's refined solution, shifted by the steps executed
-        since, where it starts at the observed state (else from the primitive)
     """
 
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
@@ -146,7 +144,6 @@ class HybridConfig:
     use_threshold: bool = True
     road_rescue: float = 0.25
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
-    warm_start: bool = False
 
     def __post_init__(self) -> None:
         from riskplan.planning.risk_eval import RISK_METHODS

@@ -116,30 +116,43 @@ class HybridPlanner:
         return PlanResult(choice.trajectory, f"fallback: {reason}; risk-checked: {choice.reason}", True,
                           timings, counts)
 
-    def _goals(self, ego: np.ndarray, road, pred, counts: dict):
+    def _goals(self, ego: np.ndarray, road, pred, counts: dict, timings: dict):
         """Goal states on the road grid whose footprint is on the road, densified until at least
         ``min_goals`` are below the threshold (or the rounds or densities are exhausted), and
         their risk."""
         sc, p, cfg = self.config.sampling, self.params, self.config
         dx, dy = sc.dx, sc.dy
+        t_risk = 0.0
         for rnd in range(sc.densify_rounds + 1):
             goals = sample_goals(ego, road, dx, dy, sc.dtheta, sc.n_theta_side, sc.horizon, p)
             n_grid = len(goals)
             on = footprint_on_road(goals, road, sc.footprint_margin, p)
             if on.any():  # a road narrower than the car: keep the grid, the candidates' check decides
                 goals = goals.subset(np.flatnonzero(on))
+            tr = time.perf_counter()
             p_goal = pose_risk(goals.xy, goals.theta, pred, sc.n_steps, sc.ego_sigma, p, cfg.risk_method)
+            t_risk += time.perf_counter() - tr
             n_ok = int((p_goal <= sc.p_coll_max).sum()) if cfg.use_threshold else len(goals)
-            if n_ok >= sc.min_goals or rnd == sc.densify_rounds or (dx <= sc.min_dx and dy <= sc.min_dy):
+            # no goal below the threshold: a finer grid would not give many (keep_lowest applies)
+            if n_ok >= sc.min_goals or n_ok == 0 or rnd == sc.densify_rounds or (dx <= sc.min_dx and dy <= sc.min_dy):
                 break
             f = min(3.0, 1.05 * np.sqrt(sc.min_goals / max(n_ok, 1)))
             dx, dy = max(sc.min_dx, dx / f), max(sc.min_dy, dy / f)
         counts["goals_sampled"] = n_grid
         counts["rejected_goal_road"] = n_grid - len(goals)
         counts["grid_rounds"] = rnd + 1
+        timings["goal_risk"] = t_risk
         return goals, p_goal
 
     def plan(self, obs: Observation) -> PlanResult:
+        """One planning cycle (see the module docstring); the plan is remembered for the next
+        cycle's jerk term (the acceleration executed before the new plan starts)."""
+        res = self._plan(obs)
+        traj = res.trajectory
+        self._last = (obs.time_step, traj.states, traj.controls)
+        return res
+
+    def _plan(self, obs: Observation) -> PlanResult:
         cfg, sc = self.config, self.config.sampling
         p = self.params
         ego = np.asarray(obs.ego, dtype=float)
@@ -147,9 +160,9 @@ class HybridPlanner:
         timings: dict[str, float] = {}
         counts: dict[str, int] = {}
         t0 = time.perf_counter()
-        goals, p_goal = self._goals(ego, road, obs.predictions, counts)
+        goals, p_goal = self._goals(ego, road, obs.predictions, counts, timings)
         t2 = time.perf_counter()
-        timings["sampling"] = t2 - t0  # grid, footprint check and goal risk (densification rounds)
+        timings["sampling"] = t2 - t0 - timings["goal_risk"]  # grid and footprint check, every round
         keep = p_goal <= sc.p_coll_max if cfg.use_threshold else np.ones(len(goals), bool)
         counts["rejected_risk"] = int((~keep).sum())
         if not keep.any():
@@ -253,18 +266,25 @@ class HybridPlanner:
             timings["refinement"] = time.perf_counter() - t6
             timings["total"] = time.perf_counter() - t0
             counts["rejected_refinement"] = failures
-            self._last = (obs.time_step, res.states, res.controls)
             traj = Trajectory(res.states, res.controls, obs.dt)
             return PlanResult(traj, f"ok (P = {p_traj[idx]:.2e}, {res.status}{late})", False, timings, counts)
         timings["refinement"] = time.perf_counter() - t6
         counts["rejected_refinement"] = failures
-        self._last = None
         return self._fallback(obs, road, f"refinement failed for {failures} candidates ({status})", timings,
                               counts, t0, states, p_traj, terms["total"])
 
+    def _a_prev(self, obs: Observation) -> float | None:
+        """The acceleration [m/s^2] executed just before ``obs`` (the previous plan's control at
+        that step), or None without a previous plan covering it."""
+        if self._last is None:
+            return None
+        k0, _, controls = self._last
+        shift = obs.time_step - k0
+        return float(controls[shift - 1, 0]) if 0 < shift <= len(controls) else None
+
     def _refine(self, ego: np.ndarray, ref_states: np.ndarray, obs: Observation):
-        """Refine one primitive (warm-started from the previous cycle's solution where enabled)."""
-        return self.refiner.refine(ego, ref_states)
+        """Refine one primitive; the jerk term starts from the acceleration executed before."""
+        return self.refiner.refine(ego, ref_states, a_prev=self._a_prev(obs))
 
 
 def _hybrid():

@@ -2,7 +2,10 @@
 
 The refinement OCP is extended with the collision-risk cost from the exact probability and the
 road-boundary barrier ``C = log(1 + exp(alpha (d_min - d)))^2`` (d_min = 0.5 m), and initialised
-from the reference path at the current speed. acados cannot differentiate the closed-form
+from the previous cycle's plan shifted by the executed steps (the first cycle: the reference path
+at the current speed). Terminal weights are the table's (acados scales only stage costs by dt);
+only converged SQP solves count; the plan is checked against the map's road boundary as the
+hybrid's, and the fallback is the risk-checked one. acados cannot differentiate the closed-form
 probability, so the risk enters as a sequence of convex models (sequential convex programming):
 at each outer iteration the exact trajectory probability per step and its finite-difference
 gradient with respect to the position are evaluated at the current iterate, and the residual
@@ -22,7 +25,7 @@ import numpy as np
 
 from riskplan.planning.acados_support import quiet_c_stdout
 from riskplan.planning.cost import cost_terms
-from riskplan.planning.fallback import braking_trajectory
+from riskplan.planning.fallback import braking_trajectory, risk_checked_fallback
 from riskplan.planning.refine import ELLIPSE_MAX, _combined_expr, _finish, apply_sqp_options, apply_vehicle_constraints
 from riskplan.planning.registry import register
 from riskplan.planning.risk_eval import trajectory_risk
@@ -50,6 +53,11 @@ class MpcOnlyConfig:
     fd_step : finite-difference step of the risk gradient [m]
     ego_sigma : ego position standard deviation in the risk [m]
     slack_weight : L1/L2 weight of the combined-acceleration slack
+    warm_start : start from the previous plan shifted by the executed steps (where it starts
+        within ``warm_start_tol`` [m] of the observed position), else from the reference path
+    check_road_boundary, boundary_min_contact : the hybrid planner's road-boundary check: iterates
+        touching the map's road boundary are dropped (those touching it ``boundary_min_contact`` or
+        more steps ahead are used when none keeps clear), else the risk-checked fallback
     """
 
     horizon_steps: int = 30
@@ -64,10 +72,14 @@ class MpcOnlyConfig:
     alpha: float = 5.0
     d_min: float = 0.5
     outer_iterations: int = 3
-    sqp_iterations: int = 10
+    sqp_iterations: int = 20
     fd_step: float = 0.05
     ego_sigma: float = 0.1
     slack_weight: float = 1e7
+    warm_start: bool = True
+    warm_start_tol: float = 0.5
+    check_road_boundary: bool = True
+    boundary_min_contact: int = 10
 
 
 class MpcOnlyPlanner:
@@ -114,16 +126,46 @@ class MpcOnlyPlanner:
         ocp.cost.W = np.diag(stage + list(config.r_diag))
         term = np.array(stage)
         term[:3] *= config.terminal_factor
-        ocp.cost.W_e = np.diag(term) / config.dt  # acados scales stage costs by dt, not the terminal
+        ocp.cost.W_e = np.diag(term)  # as the table: acados scales only the stage costs by dt
         ocp.cost.yref = np.zeros(8)
         ocp.cost.yref_e = np.zeros(6)
         apply_vehicle_constraints(ocp, params, config.slack_weight)
         apply_sqp_options(ocp.solver_options, n, config.dt, config.sqp_iterations)  # see RefineConfig.hessian
         with contextlib.redirect_stdout(io.StringIO()):
-            self._solver = build_ocp_solver(ocp, repr((config, params, ELLIPSE_MAX, "mpc-only-v2")))
+            self._solver = build_ocp_solver(ocp, repr((config, params, ELLIPSE_MAX, "mpc-only-v3")))
+        self._boundary = None
+        self._last = None  # (time step, states, controls) of the last plan, for the warm start
 
     def reset(self, scenario) -> None:
-        pass
+        self._boundary = getattr(scenario, "boundary", None) if self.config.check_road_boundary else None
+        self._last = None
+
+    def _first_contact(self, states: np.ndarray) -> int:
+        """First step at which the ego box along ``states`` touches the map's road boundary, or -1
+        (the same check as the hybrid planner's)."""
+        if self._boundary is None:
+            return -1
+        from riskplan.planning.risk_eval import footprint_centers
+
+        th = states[:, 4]
+        return int(self._boundary.first_collision(footprint_centers(states[:, :2], th, self.params), th))
+
+    def _initial_guess(self, obs: Observation, ego: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The previous plan shifted by the steps executed since (its last control held), where it
+        starts within ``warm_start_tol`` of the observed state; else the reference path at the
+        current speed (pure-pursuit rollout, no braking)."""
+        from riskplan.vehicle.model import rollout
+
+        cfg = self.config
+        n = cfg.horizon_steps
+        if cfg.warm_start and self._last is not None:
+            k0, st, u = self._last
+            shift = obs.time_step - k0
+            if 0 < shift < n and np.linalg.norm(st[shift, :2] - ego[:2]) <= cfg.warm_start_tol:
+                controls = np.concatenate([u[shift:], np.repeat(u[-1:], shift, axis=0)])
+                return rollout(ego, controls, obs.dt, self.params), controls
+        guess = braking_trajectory(ego, obs.road, obs.dt, n, decel=0.0, params=self.params)
+        return guess.states, guess.controls
 
     def _stage_params(self, states: np.ndarray, road) -> np.ndarray:
         s, _ = road.project(states[:, :2])
@@ -158,9 +200,7 @@ class MpcOnlyPlanner:
         n = cfg.horizon_steps
         ego = np.asarray(obs.ego, dtype=float)
         t0 = time.perf_counter()
-        # initial guess: the reference path at the current speed (pure-pursuit rollout, no braking)
-        guess = braking_trajectory(ego, obs.road, obs.dt, n, decel=0.0, params=self.params)
-        states, controls = guess.states, guess.controls
+        states, controls = self._initial_guess(obs, ego)
         s.set(0, "lbx", ego)
         s.set(0, "ubx", ego)
         solve_time = 0.0
@@ -184,17 +224,22 @@ class MpcOnlyPlanner:
                 status = s.solve()
             solve_time += time.perf_counter() - tq
             controls = np.array([s.get(k, "u") for k in range(n)])
-            res = _finish(ego, controls, obs.dt, self.params, status in (0, 2), f"acados status {status}",
-                          0.0, 0)
+            # only a converged SQP counts (an iteration-limit exit, status 2, does not)
+            res = _finish(ego, controls, obs.dt, self.params, status == 0, f"acados status {status}", 0.0, 0)
             states = res.states
             if res.success:
                 iterates.append(res)
         timings = {"risk": risk_time, "refinement": solve_time}
         counts = {"candidates": len(iterates)}
+        contact = [self._first_contact(r.states) for r in iterates]
+        clear = [r for r, k in zip(iterates, contact, strict=True) if k < 0]
+        late = [r for r, k in zip(iterates, contact, strict=True) if k >= cfg.boundary_min_contact]
+        counts["rejected_boundary"] = len(iterates) - len(clear)
+        why = res.status if not iterates else "every iterate touches the road boundary"
+        iterates = clear or late
         if not iterates:
-            timings["total"] = time.perf_counter() - t0
-            traj = braking_trajectory(ego, obs.road, obs.dt, n, params=self.params)
-            return PlanResult(traj, f"fallback: {res.status}", True, timings, counts)
+            self._last = None
+            return self._fallback(obs, ego, f"{why}", timings, counts, t0)
         # without a trust region the convexified risk can oscillate between iterates: return the
         # iterate with the lowest true cost (exact risk, the paper's cost table)
         cand = np.stack([r.states for r in iterates])
@@ -206,8 +251,26 @@ class MpcOnlyPlanner:
         timings["risk"] = risk_time
         timings["total"] = time.perf_counter() - t0
         chosen = iterates[best]
+        self._last = (obs.time_step, chosen.states, chosen.controls)
         return PlanResult(Trajectory(chosen.states, chosen.controls, obs.dt), f"ok (P = {p_traj[best]:.2e})",
                           False, timings, counts)
+
+
+    def _fallback(self, obs: Observation, ego: np.ndarray, reason: str, timings: dict, counts: dict,
+                  t0: float) -> PlanResult:
+        """The risk-checked braking family of :func:`riskplan.planning.fallback.risk_checked_fallback`."""
+        cfg, pred = self.config, obs.predictions
+
+        def risk(x):
+            return trajectory_risk(x, pred, cfg.ego_sigma, self.params)[0]
+
+        choice = risk_checked_fallback(ego, obs.road, obs.dt, cfg.horizon_steps, risk, self._first_contact,
+                                       params=self.params)
+        counts["fallback_options"] = choice.n_options
+        counts["fallback_touching"] = choice.n_touching
+        timings["total"] = time.perf_counter() - t0
+        return PlanResult(choice.trajectory, f"fallback: {reason}; risk-checked: {choice.reason}", True,
+                          timings, counts)
 
 
 register("mpc-only", lambda: MpcOnlyPlanner())

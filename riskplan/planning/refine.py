@@ -3,17 +3,25 @@
 Track a reference trajectory (the selected motion primitive) with the kinematic single-track
 model and its limits:
 
-    min  sum_k dt [(x_k - zeta_k)' Q (x_k - zeta_k) + u_k' R u_k] + (x_N - zeta_N)' Q_N (x_N - zeta_N)
+    min  sum_k dt [(x_k - zeta_k)' Q (x_k - zeta_k) + u_k' R u_k + w_j ((a_k - a_{k-1}) / dt)^2]
+         + (x_N - zeta_N)' Q_N (x_N - zeta_N)
     s.t. x_{k+1} = RK4(x_k, u_k, dt),  bounds on v, delta, a, v_delta,
          combined-acceleration ellipse (softened with slacks), x_0 = zeta_0.
+
+The jerk term (ours; the paper's refinement is meant to smooth the executed trajectory) couples
+neighbouring stages: a_{-1} is the acceleration executed before the plan starts (the previous
+cycle's first control, default the reference's first), so the penalty also smooths the jumps
+between planning cycles. In acados the previous acceleration is a sixth state with discrete
+dynamics ``a_prev+ = a`` (the model step is the same RK4 written as a discrete map).
 
 The terminal state is tied softly (weight Q_N) to the primitive's rather than fixed, so the
 problem stays feasible when the primitive's end is not exactly reachable; the paper's
 ``u(T) = 0`` is imposed softly by a larger control weight on the last stage.
 
 Two backends with the same formulation:
-* :class:`AcadosRefiner`: acados SQP with HPIPM (partial condensing), ERK RK4 (one step per
-  interval, the same scheme as :func:`riskplan.vehicle.model.rk4_step`), generated once and cached;
+* :class:`AcadosRefiner`: acados SQP with HPIPM (partial condensing), RK4 as a discrete map (one
+  step per interval, the same scheme as :func:`riskplan.vehicle.model.rk4_step`), generated once
+  and cached;
 * :class:`CasadiRefiner`: casadi ``nlpsol`` with IPOPT (or fatrop), used when acados is not
   available and as the test oracle.
 
@@ -48,6 +56,7 @@ class RefineConfig:
     r_diag : control weights for [a, v_delta]
     terminal_factor : Q_N = terminal_factor * Q (soft terminal tie)
     last_control_factor : R on the last stage = factor * R (soft u(T) = 0)
+    jerk_weight : w_j on the squared longitudinal jerk (a_k - a_{k-1}) / dt [s^6/m^2 per s]
     slack_weight : L1 and L2 weight of the combined-acceleration slack
     max_iter : SQP iterations
     tol : SQP stationarity / residual tolerance
@@ -65,6 +74,7 @@ class RefineConfig:
     r_diag: tuple[float, float] = (0.1, 10.0)
     terminal_factor: float = 5.0
     last_control_factor: float = 10.0
+    jerk_weight: float = 0.1
     slack_weight: float = 1e4
     max_iter: int = 30
     tol: float = 1e-4
@@ -183,12 +193,12 @@ class AcadosRefiner:
         at = template()
         n = config.horizon_steps
         model = at.AcadosModel()
-        x = ca.SX.sym("x", 5)
+        x = ca.SX.sym("x", 6)  # [x, y, v, delta, theta, a_prev]
         u = ca.SX.sym("u", 2)
-        from riskplan.vehicle.model import casadi_dynamics
+        from riskplan.vehicle.model import casadi_rk4_step
 
         model.x, model.u = x, u
-        model.f_expl_expr = casadi_dynamics(x, u, params)
+        model.disc_dyn_expr = ca.vertcat(casadi_rk4_step(x[:5], u, config.dt, params), u[0])
         model.con_h_expr = _combined_expr(x, u, params)
         model.name = "riskplan_refine"
         ocp = at.AcadosOcp()
@@ -198,29 +208,43 @@ class AcadosRefiner:
         r = np.diag(config.r_diag)
         ocp.cost.cost_type = "LINEAR_LS"
         ocp.cost.cost_type_e = "LINEAR_LS"
-        ocp.cost.Vx = np.vstack([np.eye(5), np.zeros((2, 5))])
-        ocp.cost.Vu = np.vstack([np.zeros((5, 2)), np.eye(2)])
-        ocp.cost.Vx_e = np.eye(5)
-        ocp.cost.W = np.block([[q, np.zeros((5, 2))], [np.zeros((2, 5)), r]])
+        vx = np.zeros((8, 6))
+        vx[:5, :5] = np.eye(5)
+        vx[7, 5] = -1.0
+        vu = np.zeros((8, 2))
+        vu[5:7] = np.eye(2)
+        vu[7, 0] = 1.0
+        ocp.cost.Vx, ocp.cost.Vu = vx, vu  # y = [x, u, a - a_prev]
+        ocp.cost.Vx_e = np.hstack([np.eye(5), np.zeros((5, 1))])
+        w = np.zeros((8, 8))
+        w[:5, :5] = q
+        w[5:7, 5:7] = r
+        w[7, 7] = config.jerk_weight / config.dt**2
+        ocp.cost.W = w
         ocp.cost.W_e = config.terminal_factor * q
-        ocp.cost.yref = np.zeros(7)
+        ocp.cost.yref = np.zeros(8)
         ocp.cost.yref_e = np.zeros(5)
         apply_vehicle_constraints(ocp, params, config.slack_weight, terminal_bounds=True)
+        ocp.constraints.x0 = np.zeros(6)
         apply_sqp_options(ocp.solver_options, n, config.dt, config.max_iter, config.hessian,
                           config.globalization, config.levenberg_marquardt, config.tol)
-        key = repr((config, params, ELLIPSE_MAX, "v1"))
+        ocp.solver_options.integrator_type = "DISCRETE"
+        key = repr((config, params, ELLIPSE_MAX, "v2-jerk"))
         with contextlib.redirect_stdout(io.StringIO()):
             self._solver = build_ocp_solver(ocp, key)
         from riskplan.planning.acados_support import StageIO
 
         self._io = StageIO(self._solver)
         w_last = ocp.cost.W.copy()
-        w_last[5:, 5:] *= config.last_control_factor
+        w_last[5:7, 5:7] *= config.last_control_factor
         self._solver.cost_set(n - 1, "W", w_last)
 
-    def refine(self, x0: np.ndarray, ref_states: np.ndarray, ref_controls: np.ndarray | None = None
-               ) -> RefineResult:
-        """Track ``ref_states`` (N + 1, 5) from ``x0`` (5,); warm start from the reference."""
+    def refine(self, x0: np.ndarray, ref_states: np.ndarray, ref_controls: np.ndarray | None = None,
+               a_prev: float | None = None) -> RefineResult:
+        """Track ``ref_states`` (N + 1, 5) from ``x0`` (5,); warm start from the reference.
+
+        ``a_prev`` [m/s^2] is the acceleration executed before ``x0`` (jerk of the first step);
+        None: the reference's first acceleration (no jerk penalty on the first step)."""
         cfg, s = self.config, self._solver
         n = cfg.horizon_steps
         ref_states = np.asarray(ref_states, dtype=float)
@@ -229,19 +253,24 @@ class AcadosRefiner:
         ref_controls = np.clip(ref_controls, [-self.params.a_max, -self.params.v_delta_max],
                                [self.params.a_max, self.params.v_delta_max])
         x0 = np.ascontiguousarray(x0, dtype=float)
+        a_prev = float(ref_controls[0, 0] if a_prev is None else a_prev)
         io_ = self._io
         s.reset()  # multipliers of the previous (different) problem are a poor start for this one
-        io_.set_bounds_x0(x0)
-        yref = np.zeros((n, 7))
+        io_.set_bounds_x0(np.append(x0, a_prev))
+        yref = np.zeros((n, 8))
         yref[:, :5] = ref_states[:n]
-        ref_states = np.ascontiguousarray(ref_states)
+        xs = np.empty((n + 1, 6))
+        xs[:, :5] = ref_states
+        xs[0, :5] = x0
+        xs[0, 5] = a_prev
+        xs[1:, 5] = ref_controls[:, 0]
         ref_controls = np.ascontiguousarray(ref_controls)
         for k in range(n):
             io_.set_yref(k, yref[k])
-            io_.set_x(k, ref_states[k] if k else x0)
+            io_.set_x(k, xs[k])
             io_.set_u(k, ref_controls[k])
-        io_.set_yref(n, ref_states[n])
-        io_.set_x(n, ref_states[n])
+        io_.set_yref(n, np.ascontiguousarray(ref_states[n]))
+        io_.set_x(n, xs[n])
         t0 = time.perf_counter()
         with quiet_c_stdout():
             status = s.solve()
@@ -266,11 +295,13 @@ class CasadiRefiner:
         n, dt = config.horizon_steps, config.dt
         q = np.diag(config.q_diag)
         r = np.diag(config.r_diag)
-        xs = [ca.MX.sym(f"x{k}", 5) for k in range(n + 1)]
+        # states carry the previous acceleration (as in acados): a stagewise structure for fatrop
+        xs = [ca.MX.sym(f"x{k}", 6) for k in range(n + 1)]
         us = [ca.MX.sym(f"u{k}", 2) for k in range(n)]
         ss = [ca.MX.sym(f"s{k}", 1) for k in range(n)]
         ref = ca.MX.sym("ref", 5, n + 1)
         x0 = ca.MX.sym("x0", 5)
+        a_prev = ca.MX.sym("a_prev", 1)
         w, g, lbg, ubg, eq = [], [], [], [], []
         lbw, ubw = [], []
         cost = 0
@@ -278,16 +309,16 @@ class CasadiRefiner:
         p = params
         for k in range(n + 1):
             w.append(xs[k])
-            lo = [-big, -big, p.v_min, -p.delta_max, -big]
-            hi = [big, big, p.v_max, p.delta_max, big]
+            lo = [-big, -big, p.v_min, -p.delta_max, -big, -big]
+            hi = [big, big, p.v_max, p.delta_max, big, big]
             lbw += lo
             ubw += hi
-            e = xs[k] - ref[:, k]
+            e = xs[k][:5] - ref[:, k]
             if k == 0:
-                g.append(xs[0] - x0)
-                lbg += [0.0] * 5
-                ubg += [0.0] * 5
-                eq += [True] * 5
+                g.append(xs[0] - ca.vertcat(x0, a_prev))
+                lbg += [0.0] * 6
+                ubg += [0.0] * 6
+                eq += [True] * 6
             if k < n:
                 w += [us[k], ss[k]]
                 lbw += [-p.a_max, -p.v_delta_max, 0.0]
@@ -295,18 +326,20 @@ class CasadiRefiner:
                 rk = r * (config.last_control_factor if k == n - 1 else 1.0)
                 # acados scales stage costs (slacks included) by the step: an integral over time
                 cost += dt * (ca.mtimes([e.T, q, e]) + ca.mtimes([us[k].T, rk, us[k]]))
+                jerk = (us[k][0] - xs[k][5]) / dt
+                cost += dt * config.jerk_weight * jerk**2
                 cost += dt * config.slack_weight * (ss[k] + 0.5 * ss[k] ** 2)
-                g.append(xs[k + 1] - casadi_rk4_step(xs[k], us[k], dt, p))
-                lbg += [0.0] * 5
-                ubg += [0.0] * 5
-                eq += [True] * 5
+                g.append(xs[k + 1] - ca.vertcat(casadi_rk4_step(xs[k][:5], us[k], dt, p), us[k][0]))
+                lbg += [0.0] * 6
+                ubg += [0.0] * 6
+                eq += [True] * 6
                 g.append(_combined_expr(xs[k], us[k], p) - ss[k])
                 lbg.append(-1.0)
                 ubg.append(ELLIPSE_MAX)
                 eq.append(False)
             else:
                 cost += config.terminal_factor * ca.mtimes([e.T, q, e])
-        nlp = {"x": ca.vertcat(*w), "f": cost, "g": ca.vertcat(*g), "p": ca.vertcat(ca.vec(ref), x0)}
+        nlp = {"x": ca.vertcat(*w), "f": cost, "g": ca.vertcat(*g), "p": ca.vertcat(ca.vec(ref), x0, a_prev)}
         opts = {"print_time": False}
         if solver == "ipopt":
             opts["ipopt"] = {"print_level": 0, "sb": "yes", "tol": 1e-10, "max_iter": 500}
@@ -317,8 +350,9 @@ class CasadiRefiner:
         self._bounds = dict(lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
         self._n = n
 
-    def refine(self, x0: np.ndarray, ref_states: np.ndarray, ref_controls: np.ndarray | None = None
-               ) -> RefineResult:
+    def refine(self, x0: np.ndarray, ref_states: np.ndarray, ref_controls: np.ndarray | None = None,
+               a_prev: float | None = None) -> RefineResult:
+        """As :meth:`AcadosRefiner.refine`."""
         cfg = self.config
         n = self._n
         ref_states = np.asarray(ref_states, dtype=float)
@@ -326,19 +360,20 @@ class CasadiRefiner:
             ref_controls = controls_from_states(ref_states, cfg.dt)
         ref_controls = np.clip(ref_controls, [-self.params.a_max, -self.params.v_delta_max],
                                [self.params.a_max, self.params.v_delta_max])
+        a_prev = float(ref_controls[0, 0] if a_prev is None else a_prev)
         guess = []
         for k in range(n + 1):
-            guess += list(ref_states[k] if k else x0)
+            guess += list(ref_states[k] if k else x0) + [ref_controls[k - 1, 0] if k else a_prev]
             if k < n:
                 guess += list(ref_controls[k]) + [0.0]
-        pvec = np.concatenate([ref_states.T.reshape(-1, order="F"), x0])
+        pvec = np.concatenate([ref_states.T.reshape(-1, order="F"), x0, [a_prev]])
         t0 = time.perf_counter()
         sol = self._solver(x0=guess, p=pvec, **self._bounds)
         elapsed = time.perf_counter() - t0
         stats = self._solver.stats()
         wopt = np.asarray(sol["x"]).ravel()
-        stride = 8
-        controls = np.array([wopt[k * stride + 5: k * stride + 7] for k in range(n)])
+        stride = 9
+        controls = np.array([wopt[k * stride + 6: k * stride + 8] for k in range(n)])
         return _finish(np.asarray(x0, float), controls, cfg.dt, self.params, bool(stats["success"]),
                        f"{self.name} {stats['return_status']}", elapsed, int(stats.get("iter_count", 0)))
 
