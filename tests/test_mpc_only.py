@@ -43,3 +43,23 @@ def test_risk_term_moves_the_plan_away_from_a_close_obstacle(tmp_path):
     assert not with_risk.fallback and not no_risk.fallback
     k = np.argmin(np.abs(with_risk.trajectory.x + 1.42 - 38.0))
     assert with_risk.trajectory.y[k] > no_risk.trajectory.y[k] + 0.05
+
+
+def test_iteration_limit_exits_are_not_success_and_give_the_risk_checked_fallback(tmp_path):
+    # one SQP iteration per round cannot converge from the reference-path guess near an obstacle
+    sc, obs = _obs(tmp_path, static_obstacles=[(38.0, -1.2)])
+    res = MpcOnlyPlanner(MpcOnlyConfig(sqp_iterations=1)).plan(obs)
+    assert res.fallback and "acados status 2" in res.status and "risk-checked" in res.status
+    assert res.counts["candidates"] == 0 and res.counts["fallback_options"] >= 2
+    assert check_limits(res.trajectory.states, res.trajectory.controls).ok
+
+
+def test_warm_start_uses_the_shifted_previous_plan(tmp_path, planner):
+    sc, obs = _obs(tmp_path)
+    planner.reset(sc)
+    first = planner.plan(obs)
+    nxt = Observation(1, first.trajectory.states[1].copy(), obs.predictions, sc.road, sc.dt)
+    states, controls = planner._initial_guess(nxt, nxt.ego)
+    np.testing.assert_allclose(controls[:-1], first.trajectory.controls[1:])
+    np.testing.assert_allclose(states[:-1], first.trajectory.states[1:], atol=1e-9)
+    assert not planner.plan(nxt).fallback
