@@ -390,6 +390,7 @@ def load_scenario(source, params: VehicleParams = BMW_320I, config: RoadConfig =
     goal = _goal(pp)
     max_steps = int(math.ceil(config.time_limit_factor * max(goal.time_max, 1)))
     road = _road(cr_scenario, pp, goal, params, config, path)
+    road.grid_index()  # the projection grid is built at load time, not in the first planning cycle
     obstacles = _obstacles(cr_scenario, max_steps + 64)
     b = params.rear_axle_to_center
     th = init_vals[4]
