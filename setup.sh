@@ -14,6 +14,8 @@ done
 PIP=(.venv/bin/python -m pip --disable-pip-version-check)
 echo "== installing the pinned dependency set (requirements.txt)"
 "${PIP[@]}" install -q -r requirements.txt
+echo "== installing wale-net 3.0.3 (WaleNet prediction; --no-deps: its declared GUI opencv, tensorboard, ... are not needed)"
+"${PIP[@]}" install -q --no-deps wale-net==3.0.3
 # comma-deps-acados ships a slim casadi without IPOPT/fatrop that can overwrite pip's casadi
 echo "== restoring the full casadi 3.8.2 (IPOPT, fatrop)"
 "${PIP[@]}" install -q --force-reinstall --no-deps casadi==3.8.2
@@ -21,6 +23,10 @@ echo "== restoring the full casadi 3.8.2 (IPOPT, fatrop)"
   || { echo "setup.sh: error: casadi lacks IPOPT or fatrop after install" >&2; exit 1; }
 echo "== installing riskplan (editable)"
 "${PIP[@]}" install -q --no-deps --no-build-isolation -e .
-"${PIP[@]}" check
+# pip check, except the packages wale-net declares but its prediction code never imports (installed --no-deps)
+if ! check_out=$("${PIP[@]}" check 2>&1); then
+  rest=$(printf '%s\n' "$check_out" | grep -v '^wale-net 3\.0\.3 requires ' || true)
+  if [ -n "$rest" ]; then printf '%s\n' "$rest" >&2; exit 1; fi
+fi
 echo "== riskplan doctor"
 .venv/bin/riskplan doctor

@@ -105,7 +105,9 @@ def _simulate(job: Job) -> dict:
             "feasibility_detail": m["feasibility_detail"], "plan_ms_median": t["median"], "plan_ms_p95": t["p95"],
             "plan_ms_max": t["max"], "plan_calls": m["plan_calls"], "stage_ms": m["stage_ms"],
             "min_obstacle_distance": m["min_obstacle_distance"], "obstacle_cost": m["obstacle_cost"],
-            "steering_rate": m["steering_rate"], "long_jerk": m["long_jerk"], "fallbacks": m["fallbacks"]}
+            "steering_rate": m["steering_rate"], "long_jerk": m["long_jerk"], "fallbacks": m["fallbacks"],
+            "at_fault": m["at_fault"], "predict_ms_median": m["predict_time_ms"]["median"],
+            "predict_prepare_s": m["predict_prepare_s"]}
 
 
 def run_job(job: Job) -> dict:

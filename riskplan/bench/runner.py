@@ -35,8 +35,8 @@ class BenchConfig:
     predictor : predictor name
     workers : local worker processes (0 = in this process; None = one per CPU)
     ray_address : run on Ray instead (``local`` starts a local Ray; else ray.init(address=...))
-    replan_every : replanning period for every planner [steps]; None = each planner's own
-        ``replan_every`` attribute (Frenetix: 3), else 1
+    replan_every : replanning period for every planner [steps]; None = 1 (every step) for every
+        planner, Frenetix included (its native period 3 is ``replan_every=3``)
     timeout_s : per-job wall-clock limit [s]
     limit : use only the first ``limit`` scenario files
     check_feasibility : drivability-checker feasibility of every driven trajectory
@@ -70,7 +70,7 @@ class BenchConfig:
         if not self.planners:
             raise ValueError("no planners given")
         if self.replan_every is not None and self.replan_every < 1:
-            raise ValueError(f"replan_every must be >= 1, got {self.replan_every}")
+            raise ValueError(f"the replanning period must be >= 1 step, got {self.replan_every}")
         if self.timeout_s < 0:
             raise ValueError(f"timeout must be >= 0 s, got {self.timeout_s}")
 
@@ -107,7 +107,7 @@ def _config_dict(obj) -> object:
 def resolve_planner(name: str, config: BenchConfig) -> dict:
     """The planner's resolved settings: replanning period, configuration and its hash.
 
-    Builds the planner once here to read its ``replan_every`` and ``config``; a planner that cannot
+    Builds the planner once here to read its ``config`` (and record its own ``replan_every``); a planner that cannot
     be built here still gets jobs (each becomes an error row with the reason).
     """
     from riskplan.planning import build_planner
@@ -118,7 +118,7 @@ def resolve_planner(name: str, config: BenchConfig) -> dict:
     except Exception as exc:
         planner, note = None, f"could not be built: {type(exc).__name__}: {exc}"
     own = getattr(planner, "replan_every", None)
-    replan = config.replan_every or (int(own) if own else 1)
+    replan = config.replan_every or 1  # one period for all planners (the planner's own is only recorded)
     resolved = {"planner": name, "replan_every": replan, "planner_default_replan_every": own,
                 "planner_config": _config_dict(getattr(planner, "config", None)), "predictor": config.predictor,
                 "horizon_steps": config.horizon_steps, "check_feasibility": config.check_feasibility}

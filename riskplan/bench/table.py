@@ -17,14 +17,18 @@ COLUMNS = (
     "scenario", "planner", "predictor", "replan_every", "outcome", "detail", "steps", "feasible",
     "feasibility_detail", "plan_ms_median", "plan_ms_p95", "plan_ms_max", "plan_calls", "stage_ms",
     "min_obstacle_distance", "obstacle_cost", "steering_rate", "long_jerk", "fallbacks", "config_hash",
-    "version", "wall_s", "worker", "finished_at", "scenario_file",
+    "version", "wall_s", "worker", "finished_at", "scenario_file", "at_fault", "predict_ms_median",
+    "predict_prepare_s",
 )
 """Columns of results.csv. ``stage_ms`` is a JSON object of per-stage median times [ms];
 ``feasible`` is true / false / empty (not checked); outcomes are success, time_limit, collision,
-invalid (from the simulator's judge) or error, timeout (from the harness)."""
+invalid (from the simulator's judge) or error, timeout (from the harness). ``at_fault`` is true / false
+for collisions (riskplan.metrics.at_fault), empty otherwise; ``predict_ms_median`` is the median
+predictor call [ms] (not part of the planning time), ``predict_prepare_s`` the predictor's
+per-scenario preparation [s] (WaleNet: computing or loading the cached predictions)."""
 
 FLOAT_COLUMNS = ("plan_ms_median", "plan_ms_p95", "plan_ms_max", "min_obstacle_distance", "obstacle_cost",
-                 "steering_rate", "long_jerk", "wall_s")
+                 "steering_rate", "long_jerk", "wall_s", "predict_ms_median", "predict_prepare_s")
 INT_COLUMNS = ("replan_every", "steps", "plan_calls", "fallbacks")
 HARNESS_OUTCOMES = ("error", "timeout")
 
@@ -58,6 +62,8 @@ def parse_row(raw: dict) -> dict:
         row[col] = int(float(row[col])) if row.get(col) not in (None, "") else 0
     feas = row.get("feasible", "")
     row["feasible"] = True if feas == "true" else False if feas == "false" else None
+    fault = row.get("at_fault", "")
+    row["at_fault"] = True if fault == "true" else False if fault == "false" else None
     row["stage_ms"] = json.loads(row["stage_ms"]) if row.get("stage_ms") else {}
     return row
 

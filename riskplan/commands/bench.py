@@ -22,8 +22,8 @@ def add_parser(sub) -> None:
                        help="run on a Ray cluster (ray.init(address=ADDRESS); 'local' starts a local Ray)")
     p.add_argument("--out", required=True, metavar="DIR", help="results folder (results.csv, config.json)")
     p.add_argument("--replan-every", type=int, default=None, metavar="K",
-                   help="replanning period in steps for every planner (default: the planner's own, "
-                        "frenetix 3, others 1)")
+                   help="replanning period in steps, the same for every planner (default: 1, every step; "
+                        "Frenetix's native period is 3)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S",
                    help="per-job limit in seconds; a job past it becomes a timeout row (default: 600, 0 = none)")
     p.add_argument("--limit", type=int, default=None, metavar="N", help="use only the first N scenario files")
@@ -40,6 +40,8 @@ def run(args: argparse.Namespace) -> int:
     planners = tuple(n.strip() for n in args.planners.split(",") if n.strip())
     if args.workers is not None and args.workers < 0:
         raise UserError(f"--workers must be >= 0, got {args.workers}")
+    if args.replan_every is not None and args.replan_every < 1:
+        raise UserError(f"--replan-every must be >= 1 step, got {args.replan_every}")
     if args.limit is not None and args.limit < 1:
         raise UserError(f"--limit must be >= 1, got {args.limit}")
     try:

@@ -103,6 +103,16 @@ def _numba() -> str:
     return f"numba {numba.__version__}"
 
 
+def _wale_net() -> str:
+    import cv2
+
+    from riskplan.scenario.wale_net import _load_network
+
+    net, args = _load_network(1)
+    return (f"wale-net {_version('wale-net')} (weights loaded, {args['out_length']} steps), "
+            f"opencv-python-headless {cv2.__version__}")
+
+
 CHECKS: list[tuple[str, Callable[[], str]]] = [
     ("commonroad-io", _commonroad),
     ("scenario stack", _scenario_stack),
@@ -112,6 +122,7 @@ CHECKS: list[tuple[str, Callable[[], str]]] = [
     ("frenetix", _frenetix),
     ("ray", _ray),
     ("numba", _numba),
+    ("wale-net", _wale_net),
 ]
 
 

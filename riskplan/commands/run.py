@@ -18,7 +18,9 @@ def add_parser(sub) -> None:
                    help=f"CommonRoad XML file (default: {DEFAULT_SCENARIO.name} shipped in scenarios/)")
     p.add_argument("--planner", default="hybrid", help="planner name (default: hybrid)")
     p.add_argument("--predictor", default="ground-truth", help="obstacle predictor (default: ground-truth)")
-    p.add_argument("--replan-every", type=int, default=1, help="replanning period in steps (default: 1)")
+    p.add_argument("--replan-every", type=int, default=1,
+                   help="replanning period in steps (default: 1, every step, for every planner; Frenetix's native "
+                        "period is 3)")
     p.add_argument("--render", metavar="OUT.gif", help="write an animation of the run")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--no-feasibility", action="store_true", help="skip the drivability feasibility check")
@@ -42,6 +44,8 @@ def run(args: argparse.Namespace) -> int:
     from riskplan.sim import SimConfig, simulate
     from riskplan.vehicle.params import BMW_320I
 
+    if args.replan_every < 1:
+        raise UserError(f"--replan-every must be >= 1 step, got {args.replan_every}")
     try:
         planner = build_planner(args.planner)
         predictor = build_predictor(args.predictor)

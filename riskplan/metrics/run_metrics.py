@@ -65,8 +65,12 @@ def run_metrics(result, obstacles, ego_size: tuple[float, float], rear_axle_to_c
     -------
     dict with scenario, planner, predictor, outcome, detail, steps, feasible, plan_time_ms
     (median, p95, max), stage medians [ms], min_obstacle_distance [m], obstacle_cost,
-    steering_rate [rad/s] (mean |v_delta|), long_jerk [m/s^3] (mean |da/dt|), fallbacks.
+    steering_rate [rad/s] (mean |v_delta|), long_jerk [m/s^3] (mean |da/dt|), fallbacks,
+    at_fault (collisions: see :mod:`riskplan.metrics.at_fault`; None otherwise), predict_time_ms
+    (median, p95, max of the predictor calls, apart from plan_time_ms), predict_prepare_s.
     """
+    from riskplan.metrics.at_fault import run_at_fault
+
     states, dt = result.states, result.dt
     dist = min_obstacle_distances(states, obstacles, ego_size, rear_axle_to_center)
     finite = dist[np.isfinite(dist)]
@@ -93,5 +97,8 @@ def run_metrics(result, obstacles, ego_size: tuple[float, float], rear_axle_to_c
         "long_jerk": float(np.mean(np.abs(jerk))) if jerk.size else 0.0,
         "fallbacks": int(result.fallbacks),
         "plan_calls": int(len(result.plan_times)),
+        "at_fault": run_at_fault(result, obstacles, ego_size, rear_axle_to_center),
+        "predict_time_ms": summarize_times(getattr(result, "predict_times", np.zeros(0))),
+        "predict_prepare_s": float(getattr(result, "prepare_s", 0.0)),
     }
     return out

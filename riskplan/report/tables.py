@@ -55,12 +55,40 @@ def outcome_table(rows: list[dict]) -> list[dict]:
     for lab in labels(rows):
         sel = [r for r in rows if r["label"] == lab]
         n = len(sel)
-        entry = {"label": lab, "runs": n, "harness_failures": sum(r["outcome"] in ("error", "timeout") for r in sel)}
+        entry = {"label": lab, "runs": n, "harness_failures": sum(r["outcome"] in ("error", "timeout") for r in sel),
+                 "replan_every": "/".join(str(k) for k in sorted({int(r["replan_every"]) for r in sel}))}
         for key in OUTCOME_KEYS:
             c = sum(paper_outcome(r["outcome"]) == key for r in sel)
             entry[key] = c
             entry[f"{key}_pct"] = 100.0 * c / n if n else math.nan
         out.append(entry)
+    return out
+
+
+def at_fault_table(rows: list[dict]) -> list[dict]:
+    """Per label: collisions split into at fault / not at fault / unknown (rows without the flag)."""
+    out = []
+    for lab in labels(rows):
+        col = [r for r in rows if r["label"] == lab and r["outcome"] == "collision"]
+        n = sum(r["label"] == lab for r in rows)
+        at = sum(r.get("at_fault") is True for r in col)
+        out.append({"label": lab, "runs": n, "collisions": len(col), "at_fault": at,
+                    "not_at_fault": sum(r.get("at_fault") is False for r in col),
+                    "unknown": sum(r.get("at_fault") is None for r in col),
+                    "at_fault_pct": 100.0 * at / n if n else math.nan})
+    return out
+
+
+def prediction_time_table(rows: list[dict]) -> list[dict]:
+    """Per label: median over runs of the per-run median predictor call [ms] and of the preparation [s]."""
+    out = []
+    for lab in labels(rows):
+        sel = [r for r in rows if r["label"] == lab]
+        med = _finite(r.get("predict_ms_median") for r in sel)
+        prep = _finite(r.get("predict_prepare_s") for r in sel)
+        out.append({"label": lab, "predict_ms_median": float(np.median(med)) if med.size else math.nan,
+                    "prepare_s_median": float(np.median(prep)) if prep.size else math.nan,
+                    "prepare_s_total": float(prep.sum()) if prep.size else math.nan})
     return out
 
 

@@ -16,7 +16,9 @@ from riskplan.report.paper import (
     PAPER_FEASIBILITY,
     PAPER_OUTCOMES,
 )
+from riskplan.report.stats import paired_tests, wilson_interval
 from riskplan.report.tables import (
+    at_fault_table,
     box_stats,
     disagreements,
     feasibility_table,
@@ -26,6 +28,7 @@ from riskplan.report.tables import (
     normalised_costs,
     outcome_table,
     paper_outcome,
+    prediction_time_table,
     reference_agreement,
     timing_table,
 )
@@ -106,9 +109,36 @@ def write_report(directory: str | Path, reference_csv: str | Path | None = None,
     ref_bars = {}
     ot = outcome_table(rows)
     out += ["## Outcomes", "", "Ours (harness failures, i.e. error / timeout rows, are counted as invalid):", ""]
-    out.append(_md(["planner", "runs", "success", "time limit", "collision", "invalid", "of which harness failures"],
-                   [[e["label"], e["runs"]] + [f"{e[k]} ({_f(e[k + '_pct'])} %)" for k in OUTCOME_KEYS]
+    out.append(_md(["planner", "replan every", "runs", "success", "time limit", "collision", "invalid",
+                    "of which harness failures"],
+                   [[e["label"], e["replan_every"], e["runs"]] + [f"{e[k]} ({_f(e[k + '_pct'])} %)" for k in OUTCOME_KEYS]
                     + [e["harness_failures"]] for e in ot]))
+    out += ["", "Wilson 95 % intervals of the rates [%]:", ""]
+
+    def _wi(k, n):
+        lo, hi = wilson_interval(k, n)
+        return f"{_f(100 * k / n if n else math.nan)} [{_f(100 * lo)}, {_f(100 * hi)}]"
+
+    out.append(_md(["planner", "success", "time limit", "collision", "invalid"],
+                   [[e["label"]] + [_wi(e[k], e["runs"]) for k in OUTCOME_KEYS] for e in ot]))
+    af = at_fault_table(rows)
+    out += ["", "Collisions split as nuPlan's at-fault metric (not at fault: hit from behind by a replayed "
+            "vehicle while stopped or slower than it; at fault: everything else, road boundary included; "
+            "unknown: rows written before the split existed):", ""]
+    out.append(_md(["planner", "collisions", "at fault", "not at fault", "unknown", "at-fault rate [95 % CI]"],
+                   [[e["label"], e["collisions"], e["at_fault"], e["not_at_fault"], e["unknown"],
+                     _wi(e["at_fault"], e["runs"])] for e in af]))
+    if len(labs) > 1:
+        out += ["", "Paired comparisons on the scenarios both planners ran: exact McNemar test (two-sided "
+                "binomial test on the discordant scenarios; only A = the event for A but not for B):", ""]
+        body = []
+        for name, event in (("collision", lambda r: r["outcome"] == "collision"),
+                            ("at-fault collision", lambda r: r["outcome"] == "collision" and r.get("at_fault") is True),
+                            ("success", lambda r: r["outcome"] == "success")):
+            for t in paired_tests(rows, event):
+                body.append([name, t["a"], t["b"], t["n"], f"{_f(100 * t['a_rate'])} %", f"{_f(100 * t['b_rate'])} %",
+                             t["only_a"], t["only_b"], f"{t['p']:.3g}"])
+        out.append(_md(["outcome", "A", "B", "common scenarios", "rate A", "rate B", "only A", "only B", "p"], body))
     out += ["", "*Paper*, Fig. \"Aggregated success rate\" (% of its scenarios):", ""]
     out.append(_md(["planner (paper)", "success", "time limit", "collision", "invalid"],
                    [[k] + [_f(v[o], 2) for o in OUTCOME_KEYS] for k, v in PAPER_OUTCOMES.items()]))
@@ -150,6 +180,13 @@ def write_report(directory: str | Path, reference_csv: str | Path | None = None,
                    [[e["label"], e["runs"], e["calls"], _f(e["median_of_medians"]), _f(e["p95_of_medians"]),
                      _f(e["median_of_p95"]), _f(e["max"]),
                      ", ".join(f"{k} {v:.1f}" for k, v in e["stages"].items())] for e in tt]))
+    pt = prediction_time_table(rows)
+    out += ["", "Prediction time (not part of the planning time): median over runs of the per-run median "
+            "predictor call [ms]; per-scenario preparation [s] (WaleNet: computing the scenario's predictions "
+            "once, or loading them from the cache):", ""]
+    out.append(_md(["planner", "predictor call median [ms]", "preparation median [s]", "preparation total [s]"],
+                   [[e["label"], _f(e["predict_ms_median"], 2), _f(e["prepare_s_median"], 2),
+                     _f(e["prepare_s_total"], 1)] for e in pt]))
     fig = figures.plan_time_boxes(rows, directory / "fig_plan_times.png")
     out += ["", f"![planning time]({fig.name})", ""]
 

@@ -108,7 +108,8 @@ def _obstacles(cr_scenario, n_steps: int) -> ObstacleSet:
             xy[i] = init.position
             heading[i] = getattr(init, "orientation", 0.0)
             valid[i] = True
-    return ObstacleSet(ids, size, xy, heading, velocity, valid, static)
+    kinds = tuple(str(getattr(obs.obstacle_type, "value", obs.obstacle_type)) for obs in obstacles)
+    return ObstacleSet(ids, size, xy, heading, velocity, valid, static, kinds)
 
 
 def _goal(planning_problem) -> Goal:

@@ -27,6 +27,8 @@ class ObstacleSet:
     velocity : (M, K) [m/s]
     valid : (M, K) bool, False before the obstacle appears or after its trajectory ends
     static : (M,) bool
+    kinds : (M,) CommonRoad obstacle type names (``car``, ``pedestrian``, ...), or None where the
+        builder does not know them (every obstacle is then treated as a vehicle)
     """
 
     ids: np.ndarray
@@ -36,6 +38,7 @@ class ObstacleSet:
     velocity: np.ndarray
     valid: np.ndarray
     static: np.ndarray
+    kinds: tuple[str, ...] | None = None
 
     @property
     def n_obstacles(self) -> int:

@@ -116,10 +116,27 @@ class ConstantVelocityPredictor:
         return Predictions(obstacles.ids[now], xy, heading, cov, obstacles.size[now], valid, self.name)
 
 
+CV_CALIBRATION = CovarianceModel(kind="growing", sigma0=0.3, growth_lon=0.6, growth_lat=0.15)
+"""Covariance growth of ``constant-velocity`` fitted on development scenarios (see
+:func:`calibrated_constant_velocity` for the command and the numbers it printed)."""
+
+
+def calibrated_constant_velocity() -> ConstantVelocityPredictor:
+    """Constant velocity with the covariance growth :data:`CV_CALIBRATION`."""
+    return ConstantVelocityPredictor(CV_CALIBRATION)
+
+
+def _wale_net():
+    from riskplan.scenario.wale_net import WaleNetPredictor
+
+    return WaleNetPredictor()
+
+
 PREDICTORS = {
     "ground-truth": lambda: GroundTruthPredictor(),
     "ground-truth-growing": lambda: GroundTruthPredictor(CovarianceModel(kind="growing")),
-    "constant-velocity": lambda: ConstantVelocityPredictor(),
+    "constant-velocity": calibrated_constant_velocity,
+    "wale-net": _wale_net,
 }
 """Predictor names accepted by ``--predictor``."""
 

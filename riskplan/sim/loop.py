@@ -59,6 +59,9 @@ class RunResult:
     feasible : drivability-checker verdict on the driven trajectory (None if not checked)
     feasibility_detail : the checker's reason
     plans : (C, N + 1, 5) the planned states of each call (for rendering), time step of each in plan_steps
+    predict_times : (C,) seconds per predictor call (not part of plan_times)
+    prepare_s : seconds the predictor's per-scenario preparation took (e.g. WaleNet: computing or
+        loading the scenario's cached predictions)
     """
 
     scenario: str
@@ -79,6 +82,8 @@ class RunResult:
     plans: np.ndarray | None = None
     plan_steps: np.ndarray | None = None
     notes: tuple[str, ...] = ()
+    predict_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    prepare_s: float = 0.0
 
     @property
     def steps(self) -> int:
@@ -103,8 +108,9 @@ def simulate(scenario: Scenario, planner: Planner, predictor, config: SimConfig 
              params: VehicleParams = BMW_320I, progress=None) -> RunResult:
     """Run ``planner`` in closed loop on ``scenario`` and judge it.
 
-    A planner exception or an unexecutable plan ends the run with outcome ``invalid``; it never
-    propagates. ``progress`` (optional) is called with the time step after every step.
+    A planner or predictor exception, a non-finite prediction or an unexecutable plan ends the run
+    with outcome ``invalid``; it never propagates. A predictor with a ``prepare(scenario)`` method
+    (WaleNet) gets it called once before the loop; predictor time is recorded apart from planning time. ``progress`` (optional) is called with the time step after every step.
     """
     dt = scenario.dt
     state = scenario.ego_initial.copy()
@@ -119,12 +125,27 @@ def simulate(scenario: Scenario, planner: Planner, predictor, config: SimConfig 
     plan: PlanResult | None = None
     plan_k = 0
     outcome, detail = "time_limit", "not reached"
+    predict_times: list[float] = []
+    prepare_s = 0.0
+    pname = getattr(predictor, "name", type(predictor).__name__)
+
+    def finish(outcome, detail):
+        res = _finish(scenario, planner, predictor, outcome, detail, states, controls, dt, plan_times, stage,
+                      counts, statuses, fallbacks, plans, plan_steps, config)
+        res.predict_times, res.prepare_s = np.asarray(predict_times), prepare_s
+        return res
+
+    if hasattr(predictor, "prepare"):
+        t0 = time.perf_counter()
+        try:
+            predictor.prepare(scenario)
+        except Exception as exc:
+            return finish("invalid", f"predictor {pname} prepare raised {type(exc).__name__}: {exc}")
+        prepare_s = time.perf_counter() - t0
     try:
         planner.reset(scenario)
     except Exception as exc:
-        return _finish(scenario, planner, predictor, "invalid", f"planner reset raised {type(exc).__name__}: "
-                       f"{exc}", states, controls, dt, plan_times, stage, counts, statuses, fallbacks, plans,
-                       plan_steps, config)
+        return finish("invalid", f"planner reset raised {type(exc).__name__}: {exc}")
     for k in range(scenario.max_steps + 1):
         verdict = judge_step(scenario, state, k, tracker, params.rear_axle_to_center)
         if verdict is not None:
@@ -132,8 +153,19 @@ def simulate(scenario: Scenario, planner: Planner, predictor, config: SimConfig 
             break
         i = k - plan_k
         if plan is None or i >= config.replan_every or i >= plan.trajectory.n_steps:
-            obs = Observation(k, state.copy(), predictor.predict(scenario.obstacles, k, config.horizon_steps, dt),
-                              scenario.road, dt)
+            t0 = time.perf_counter()
+            try:
+                pred = predictor.predict(scenario.obstacles, k, config.horizon_steps, dt)
+            except Exception as exc:
+                outcome, detail = "invalid", f"predictor {pname} raised {type(exc).__name__}: {exc} at step {k}"
+                break
+            predict_times.append(time.perf_counter() - t0)
+            if not (np.isfinite(pred.xy).all() and np.isfinite(pred.cov).all() and np.isfinite(pred.heading).all()):
+                bad = pred.ids[~(np.isfinite(pred.xy).all(axis=(1, 2)) & np.isfinite(pred.cov).all(axis=(1, 2, 3)))]
+                outcome, detail = "invalid", (f"predictor {pname} returned a non-finite prediction at step {k} "
+                                              f"(obstacles {', '.join(map(str, bad.tolist())) or '?'})")
+                break
+            obs = Observation(k, state.copy(), pred, scenario.road, dt)
             t0 = time.perf_counter()
             try:
                 result = planner.plan(obs)
@@ -165,8 +197,7 @@ def simulate(scenario: Scenario, planner: Planner, predictor, config: SimConfig 
         states.append(state)
         if progress is not None:
             progress(k)
-    return _finish(scenario, planner, predictor, outcome, detail, states, controls, dt, plan_times, stage,
-                   counts, statuses, fallbacks, plans, plan_steps, config)
+    return finish(outcome, detail)
 
 
 def _finish(scenario, planner, predictor, outcome, detail, states, controls, dt, plan_times, stage, counts,

@@ -191,8 +191,18 @@ def test_cli_list_file_and_replan_default(tmp_path, scen_dir, capsys):
     assert "jobs/hour" in printed
     rows = {r["planner"]: r for r in _rows(out)}
     assert set(rows) == {"test-crash-plan", "frenetix"}
-    assert rows["frenetix"]["replan_every"] == "3" and rows["test-crash-plan"]["replan_every"] == "1"
+    # one default period (every step) for every planner, Frenetix included
+    assert rows["frenetix"]["replan_every"] == "1" and rows["test-crash-plan"]["replan_every"] == "1"
     assert rows["frenetix"]["outcome"] in ("success", "collision", "time_limit"), rows["frenetix"]["detail"]
+
+
+def test_cli_replan_every_zero_is_one_line(tmp_path, scen_dir, capsys):
+    for cmd in (["bench", "--scenarios", str(scen_dir), "--planners", "follow", "--out", str(tmp_path / "o"),
+                 "--replan-every", "0", "--no-progress"], ["run", "--replan-every", "0"]):
+        code = main(cmd)
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and "--replan-every must be >= 1" in err, err
+        assert "replan_every" not in err and "SimConfig" not in err
 
 
 def _start_bench_until_first_row(tmp_path, scen_dir):

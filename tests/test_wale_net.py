@@ -1,0 +1,169 @@
+"""WaleNet adapter: only the observed past reaches the network, fallbacks, SPD covariances, cache, renderer."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("prediction.main")
+
+from riskplan.scenario.model import ObstacleSet  # noqa: E402
+from riskplan.scenario.prediction import calibrated_constant_velocity  # noqa: E402
+from riskplan.scenario.wale_net import (  # noqa: E402
+    LaneBoundaries,
+    WaleNetConfig,
+    WaleNetPredictor,
+    history_length,
+    load_lane_boundaries,
+    observed,
+    render_scene,
+)
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "DEU_IV21-3_1_T-1.xml"
+
+
+@pytest.fixture(scope="module")
+def loaded():
+    from riskplan.scenario import load_scenario
+
+    return load_scenario(str(SCENARIO))
+
+
+@pytest.fixture(scope="module")
+def bounds():
+    return load_lane_boundaries(str(SCENARIO))
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("wale-cache")
+
+
+def _with(obstacles: ObstacleSet, **changes) -> ObstacleSet:
+    return dataclasses.replace(obstacles, **changes)
+
+
+def test_observed_truncates_and_history_length():
+    valid = np.array([[True] * 6, [False, False, True, True, False, True], [False] * 5 + [True]])
+    obs = ObstacleSet(np.arange(3), np.ones((3, 2)), np.zeros((3, 6, 2)), np.zeros((3, 6)), np.zeros((3, 6)),
+                      valid, np.zeros(3, bool))
+    past = observed(obs, 3)
+    assert past.n_steps == 4 and past.xy.shape == (3, 4, 2)
+    np.testing.assert_array_equal(history_length(past.valid), [4, 2, 0])
+    np.testing.assert_array_equal(history_length(obs.valid), [6, 1, 1])
+
+
+def test_renderer_is_walenets_image(loaded, bounds):
+    from commonroad.common.file_reader import CommonRoadFileReader
+    from prediction.utils.preprocessing import generate_self_rendered_sc_img
+
+    sc, _ = CommonRoadFileReader(str(SCENARIO)).open()
+    o = loaded.obstacles
+    for i, k in ((0, 0), (1, 30), (2, 60)):
+        pos, rot = o.xy[i, k], o.heading[i, k] - np.pi / 2
+        ours = render_scene(bounds, pos, rot)
+        assert (ours > 0).sum() > 100
+        np.testing.assert_array_equal(ours, generate_self_rendered_sc_img(64, sc, pos, rot))
+    # far from the map: an empty image
+    assert not render_scene(bounds, np.array([1e5, 1e5]), 0.0).any()
+
+
+def test_prediction_never_reads_the_future(loaded, bounds):
+    p = WaleNetPredictor(WaleNetConfig(cache=False))
+    o = loaded.obstacles
+    k = 25
+    before = p.compute(o, bounds, loaded.dt, steps=[k])
+    assert before.xy.shape[0] >= 2
+    rng = np.random.default_rng(0)
+    xy = o.xy.copy()
+    xy[:, k + 1:] += rng.normal(0, 5.0, xy[:, k + 1:].shape)
+    heading = o.heading.copy()
+    heading[:, k + 1:] += 1.0
+    changed = _with(o, xy=xy, heading=heading, velocity=o.velocity * 0 + 3.0 * (np.arange(o.n_steps) > k))
+    after = p.compute(changed, bounds, loaded.dt, steps=[k])
+    np.testing.assert_array_equal(before.obstacle, after.obstacle)
+    np.testing.assert_array_equal(before.xy, after.xy)
+    np.testing.assert_array_equal(before.cov, after.cov)
+    np.testing.assert_array_equal(before.cov, np.swapaxes(before.cov, -1, -2))
+    assert np.all(np.linalg.eigvalsh(before.cov) > 0) and np.isfinite(before.xy).all()
+    # and it does depend on the past
+    past = o.xy.copy()
+    past[:, :k] += 2.0
+    moved = p.compute(_with(o, xy=past), bounds, loaded.dt, steps=[k])
+    assert not np.allclose(moved.xy, before.xy)
+
+
+@pytest.mark.slow
+def test_covariances_spd_and_predictions_plausible(loaded, cache_dir):
+    tmp_path = cache_dir
+    p = WaleNetPredictor(WaleNetConfig(cache_dir=str(tmp_path)))
+    table = p.prepare(loaded)
+    assert table.xy.shape[1:] == (40, 2) and table.steps == loaded.obstacles.n_steps
+    cov = table.cov
+    np.testing.assert_array_equal(cov, np.swapaxes(cov, -1, -2))
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+    o = loaded.obstacles
+    pred = p.predict(o, 30, 30, loaded.dt)
+    assert pred.predictor == "wale-net" and pred.xy.shape[1] == 31
+    assert np.all(np.linalg.eigvalsh(pred.cov) > 0)
+    # the mean starts at the current position and stays within a few metres of the true path at 1 s
+    for row, oid in enumerate(pred.ids):
+        i = int(np.flatnonzero(o.ids == oid)[0])
+        np.testing.assert_allclose(pred.xy[row, 0], o.xy[i, 30])
+        if o.valid[i, 40]:
+            assert np.linalg.norm(pred.xy[row, 10] - o.xy[i, 40]) < 3.0
+    # the second prepare loads the cache and gives the same predictions
+    q = WaleNetPredictor(WaleNetConfig(cache_dir=str(tmp_path)))
+    again = q.prepare(loaded)
+    assert again.from_cache and len(list(tmp_path.glob("*.npz"))) == 1
+    np.testing.assert_array_equal(q.predict(o, 30, 30, loaded.dt).xy, pred.xy)
+
+
+def test_fallbacks(loaded, bounds):
+    o = loaded.obstacles
+    k = 30
+    valid = o.valid.copy()
+    valid[0, : k - 4] = False  # obstacle 0 appears mid-scenario: 5 steps of history at k
+    kinds = (o.kinds[0], "pedestrian") + tuple(o.kinds[2:])
+    static = o.static.copy()
+    static[2] = True
+    changed = _with(o, valid=valid, kinds=kinds, static=static)
+    p = WaleNetPredictor(WaleNetConfig(cache=False))
+    table = p.compute(changed, bounds, loaded.dt, steps=[k])
+    predicted = set(table.obstacle.tolist())
+    assert not predicted & {0, 1, 2}
+    assert predicted == set(range(3, o.n_obstacles)) & set(np.flatnonzero(o.valid[:, k]).tolist())
+    p._use(changed, table, 0.0)
+    pred = p.predict(changed, k, 30, loaded.dt)
+    cv = calibrated_constant_velocity().predict(changed, k, 30, loaded.dt)
+    for i in (0, 1, 2):
+        row = int(np.flatnonzero(pred.ids == o.ids[i])[0])
+        np.testing.assert_array_equal(pred.xy[row], cv.xy[row])
+        np.testing.assert_array_equal(pred.cov[row], cv.cov[row])
+    # a history too short everywhere (first step): all fall back, no crash
+    assert p.compute(changed, bounds, loaded.dt, steps=[0]).xy.shape[0] == 0
+    # another step size than WaleNet's: all fall back
+    assert p.compute(o, bounds, 0.2, steps=[k]).xy.shape[0] == 0
+
+
+@pytest.mark.slow
+def test_nan_prediction_is_an_invalid_run(loaded, cache_dir):
+    from riskplan.planning import build_planner
+    from riskplan.sim import SimConfig, simulate
+
+    p = WaleNetPredictor(WaleNetConfig(cache_dir=str(cache_dir)))
+    table = p.prepare(loaded)
+    bad = int(table.step.min())
+    table.xy[table.step == bad] = np.nan
+
+    class Prepared(WaleNetPredictor):
+        def prepare(self, scenario):
+            return self._use(scenario.obstacles, table, 0.0)
+
+    q = Prepared(WaleNetConfig(cache=False))
+    result = simulate(loaded, build_planner("follow"), q, SimConfig(check_feasibility=False))
+    assert result.outcome == "invalid"
+    assert "not finite" in result.detail and f"step {bad}" in result.detail
