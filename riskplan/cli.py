@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ("run", "doctor", "dataset", "train", "bench", "report")
+COMMANDS = ("run", "doctor", "dataset", "train", "bench", "report", "calibrate")
 
 
 class UserError(Exception):

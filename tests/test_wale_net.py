@@ -167,3 +167,23 @@ def test_nan_prediction_is_an_invalid_run(loaded, cache_dir):
     result = simulate(loaded, build_planner("follow"), q, SimConfig(check_feasibility=False))
     assert result.outcome == "invalid"
     assert "not finite" in result.detail and f"step {bad}" in result.detail
+
+
+def test_fast_forward_matches_the_network(loaded, bounds):
+    import torch
+
+    from riskplan.scenario.wale_net import _load_network, fast_forward, network_inputs, sparse_conv_pool
+
+    net, args = _load_network(1)
+    o = loaded.obstacles
+    inputs = [network_inputs(observed(o, 40), i, bounds, 30, 64.0) for i in range(o.n_obstacles) if o.valid[i, 40]]
+    hist = torch.from_numpy(np.stack([c[0] for c in inputs], 1)).float()
+    nbrs = torch.from_numpy(np.concatenate([c[1] for c in inputs], 1)).float()
+    img = torch.from_numpy(np.stack([c[2] for c in inputs])[:, None]).float()
+    with torch.inference_mode():
+        dense = net.sc_maxpool(net.sc_conv1(img))
+        np.testing.assert_allclose(sparse_conv_pool(net.sc_conv1, img).numpy(), dense.numpy(), atol=1e-3, rtol=1e-5)
+        ref = net(hist, nbrs, img).numpy()
+        ours = fast_forward(net, hist, nbrs, img).numpy()
+    assert ref.shape == (40, len(inputs), 5)
+    np.testing.assert_allclose(ours, ref, rtol=1e-4, atol=1e-4)

@@ -23,7 +23,7 @@ from riskplan.types import Predictions
 class CovarianceModel:
     """Position covariance of a prediction, in the obstacle's heading frame.
 
-    ``sigma_lon(t) = sigma0 + growth_lon t``, ``sigma_lat(t) = sigma0 + growth_lat t``;
+    ``sigma_lon(t) = sigma0 + growth_lon t + accel_lon t^2`` (``lat`` alike);
     ``fixed`` uses ``variance`` I for every step (static obstacles ``static_variance`` I).
 
     Attributes
@@ -33,6 +33,7 @@ class CovarianceModel:
     static_variance : variance of static obstacles [m^2] (Frenetix: 0.02)
     sigma0 : growing-mode standard deviation at t = 0 [m]
     growth_lon, growth_lat : growth of the standard deviation along / across the heading [m/s]
+    accel_lon, accel_lat : quadratic growth of the standard deviation [m/s^2] (0: linear growth)
     """
 
     kind: str = "fixed"
@@ -41,6 +42,8 @@ class CovarianceModel:
     sigma0: float = 0.3
     growth_lon: float = 0.6
     growth_lat: float = 0.15
+    accel_lon: float = 0.0
+    accel_lat: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in ("fixed", "growing"):
@@ -55,8 +58,8 @@ class CovarianceModel:
         if self.kind == "fixed":
             var = np.where(static, self.static_variance, self.variance)
             return var[:, None, None, None] * np.broadcast_to(np.eye(2), (m, k, 2, 2))
-        s_lon = self.sigma0 + self.growth_lon * t
-        s_lat = self.sigma0 + self.growth_lat * t
+        s_lon = np.maximum(self.sigma0 + self.growth_lon * t + self.accel_lon * t**2, self.sigma0)
+        s_lat = np.maximum(self.sigma0 + self.growth_lat * t + self.accel_lat * t**2, self.sigma0)
         s_lon = np.where(static[:, None], np.sqrt(self.static_variance), s_lon[None, :])
         s_lat = np.where(static[:, None], np.sqrt(self.static_variance), s_lat[None, :])
         rot = rotation_matrices(heading)
@@ -116,9 +119,14 @@ class ConstantVelocityPredictor:
         return Predictions(obstacles.ids[now], xy, heading, cov, obstacles.size[now], valid, self.name)
 
 
-CV_CALIBRATION = CovarianceModel(kind="growing", sigma0=0.3, growth_lon=0.6, growth_lat=0.15)
-"""Covariance growth of ``constant-velocity`` fitted on development scenarios (see
-:func:`calibrated_constant_velocity` for the command and the numbers it printed)."""
+CV_CALIBRATION = CovarianceModel(kind="growing", sigma0=0.020, growth_lon=0.105, growth_lat=0.147,
+                                 accel_lon=0.269, accel_lat=0.193)
+"""Covariance growth of ``constant-velocity``, fitted on 40 development scenarios in neither dev-600 nor
+quick-50 so that 86.5 % of true positions fall in the 2-sigma ellipse at each horizon:
+``python benchmarks/fit_cv_calibration.py --dev /work/dev --count 40 --every 20 --stride 5``
+(2026-12-16; 7617 samples at h = 0.1 s .. 5670 at 3 s; per-horizon sigma_lon / sigma_lat 0.007 / 0.003 m
+at 0.1 s, 0.381 / 0.321 m at 1 s, 2.709 / 2.092 m at 3 s; the fit gives 0.033 / 0.037, 0.394 / 0.360,
+2.753 / 2.198 m). The previous uncalibrated default was sigma0 0.3, growth 0.6 / 0.15 m/s."""
 
 
 def calibrated_constant_velocity() -> ConstantVelocityPredictor:

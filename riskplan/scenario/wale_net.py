@@ -76,7 +76,7 @@ class WaleNetConfig:
 
     min_history: int = 10
     min_variance: float = 1e-4
-    batch_size: int = 64
+    batch_size: int = 16
     torch_threads: int = 1
     cache: bool = True
     cache_dir: str | None = None
@@ -223,8 +223,79 @@ def _load_network(threads: int):
         state = torch.load(root / "trained_models" / "best_model.tar", map_location="cpu", weights_only=False)
         net.load_state_dict(state)
         net.eval()
+        for name in ("sc_conv2", "sc_conv3", "sc_conv4", "sc_conv5", "sc_conv6", "sc_conv7", "sc_conv8"):
+            getattr(net, name).to(memory_format=torch.channels_last)  # scene convolutions: faster channels-last
         _NET = (net, args)
     return _NET
+
+
+def sparse_conv_pool(conv, img):
+    """``maxpool2x2(conv(img))`` for WaleNet's first scene layer (3 x 3, 1 -> C channels, padding 1), sparse.
+
+    The scene images are ~1 % non-zero: a pooled cell whose 4 x 4 input patch is all zero is the
+    bias; only the other cells are computed (same result up to float rounding, checked by a test).
+
+    Parameters
+    ----------
+    conv : torch Conv2d(1, C, 3, padding=1); img : (B, 1, H, W) tensor, H and W even
+
+    Returns
+    -------
+    (B, C, H / 2, W / 2) tensor
+    """
+    import torch
+    import torch.nn.functional as F
+
+    b, _, h, w = img.shape
+    weight = conv.weight[:, 0]  # (C, 3, 3)
+    ch = weight.shape[0]
+    eff = torch.zeros(4, 4, 4, ch, dtype=weight.dtype)  # patch row, patch col, pooled position, channel
+    for pos, (di, dj) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+        eff[di:di + 3, dj:dj + 3, pos] = weight.permute(1, 2, 0)
+    eff = eff.reshape(16, 4 * ch)
+    xp = F.pad(img[:, 0], (1, 1, 1, 1))
+    win = xp.unfold(1, 4, 2).unfold(2, 4, 2)  # (B, H/2, W/2, 4, 4) view: the input patch of each pooled cell
+    active = F.max_pool2d((xp != 0).to(img.dtype)[:, None], 4, 2)[:, 0] > 0
+    bi, ii, jj = torch.nonzero(active, as_tuple=True)
+    out = conv.bias.expand(b, h // 2, w // 2, ch).clone()  # channels last
+    if bi.numel():
+        vals = (win[bi, ii, jj].reshape(-1, 16) @ eff).reshape(-1, 4, ch).amax(1) + conv.bias
+        out[bi, ii, jj] = vals
+    return out.permute(0, 3, 1, 2)  # NCHW shape, channels-last memory (the next convolutions run in it)
+
+
+def fast_forward(net, hist, nbrs, img):
+    """WaleNet's ``predictionNet.forward`` (its default decoder) with the first scene layer sparse.
+
+    The same layers in the same order as the network's forward pass (checked against it by a test);
+    only ``maxpool(sc_conv1(img))`` is computed by :func:`sparse_conv_pool`.
+
+    Parameters
+    ----------
+    hist : (30, B, 2), nbrs : (30, 39 B, 2), img : (B, 1, 256, 256) tensors
+
+    Returns
+    -------
+    (40, B, 5) tensor: mean x, y, inverse sigmas, correlation (WaleNet's output activation)
+    """
+    act = net.leaky_relu
+    _, h_hist = net.enc_lstm(act(net.ip_emb(hist)))
+    hist_enc = act(net.dyn_emb(h_hist.view(h_hist.shape[1], h_hist.shape[2])))
+    _, h_nbrs = net.enc_lstm(act(net.ip_emb(nbrs)))
+    nbrs_enc = h_nbrs.view(h_nbrs.shape[1], h_nbrs.shape[2])
+    x = sparse_conv_pool(net.sc_conv1, img)
+    for layer in (net.sc_conv2, net.sc_conv3, net.sc_conv4, net.sc_conv5, net.sc_conv6, net.sc_conv7, net.sc_conv8):
+        x = net.sc_maxpool(layer(x))
+    scene = x.squeeze(2).squeeze(2)
+    soc = nbrs_enc.reshape(hist.shape[1], net.grid_size[1], net.grid_size[0], net.encoder_size).permute(0, 3, 2, 1)
+    soc = net.soc_maxpool(act(net.conv_3x1(act(net.soc_conv(soc))))).view(-1, net.soc_embedding_size)
+    return net.decode(torch_cat((soc, hist_enc, scene)), None)
+
+
+def torch_cat(parts):
+    import torch
+
+    return torch.cat(parts, 1)
 
 
 def _model_digest() -> str:
@@ -344,6 +415,12 @@ class WaleNetPredictor:
             os.replace(tmp, path)
         return self._use(obstacles, table, t0)
 
+    def prepare_steps(self, scenario, steps) -> ScenarioTable:
+        """Predictions of the given steps only (not cached; for calibration samples)."""
+        t0 = time.perf_counter()
+        table = self.compute(scenario.obstacles, load_lane_boundaries(scenario.path), scenario.dt, steps=list(steps))
+        return self._use(scenario.obstacles, table, t0)
+
     def _use(self, obstacles: ObstacleSet, table: ScenarioTable, t0: float) -> ScenarioTable:
         self._obstacles, self._table = obstacles, table
         self._lookup = {(int(i), int(k)): r for r, (i, k) in enumerate(zip(table.obstacle, table.step, strict=True))}
@@ -385,7 +462,7 @@ class WaleNetPredictor:
                 hist = torch.from_numpy(np.stack([c[0] for c in chunk], 1)).float()
                 nbrs = torch.from_numpy(np.concatenate([c[1] for c in chunk], 1)).float()
                 img = torch.from_numpy(np.stack([c[2] for c in chunk])[:, None]).float()
-                fut = net(hist, nbrs, img).numpy().astype(float)  # (40, B, 5)
+                fut = fast_forward(net, hist, nbrs, img).numpy().astype(float)  # (40, B, 5)
                 for b, c in enumerate(chunk):
                     pos, sig = transform_back(fut[:, b].copy(), c[3], c[4])
                     xy[a + b], cov[a + b] = pos, sig
