@@ -13,7 +13,6 @@ pytest.importorskip("prediction.main")
 from riskplan.scenario.model import ObstacleSet  # noqa: E402
 from riskplan.scenario.prediction import calibrated_constant_velocity  # noqa: E402
 from riskplan.scenario.wale_net import (  # noqa: E402
-    LaneBoundaries,
     WaleNetConfig,
     WaleNetPredictor,
     history_length,

@@ -67,7 +67,8 @@ def markdown(summaries: dict[str, dict], dt: float, header: list[str]) -> str:
     out = list(header)
     picks = [h for h in (5, 10, 20, 30) if h <= len(next(iter(summaries.values()))["horizon"])]
     out += ["## Coverage and error per horizon", "",
-            f"Share of true future centres inside the 1-sigma / 2-sigma ellipses (nominal {100 * NOMINAL_1SIGMA:.1f} % / "
+            "Share of true future centres inside the 1-sigma / 2-sigma ellipses "
+            f"(nominal {100 * NOMINAL_1SIGMA:.1f} % / "
             f"{100 * NOMINAL_2SIGMA:.1f} %) and mean position error [m]:", ""]
     cols = ["predictor", "samples (h=1)"] + [f"{h * dt:g} s: 1σ / 2σ / error" for h in picks]
     out.append("| " + " | ".join(cols) + " |")
@@ -80,7 +81,8 @@ def markdown(summaries: dict[str, dict], dt: float, header: list[str]) -> str:
         out.append("| " + " | ".join(cells) + " |")
     out += ["", "## Reliability of probe collision probabilities", "",
             "Probe = ego-sized box at 0.5 / 1 / 1.5 times the speed of a moving obstacle, along its heading, from "
-            "its current centre and 1.75 m beside it (the obstacle itself left out), scored by the planner's risk model (trajectory collision probability, max over steps and "
+            "its current centre and 1.75 m beside it (the obstacle itself left out), scored by the planner's "
+            "risk model (trajectory collision probability, max over steps and "
             "obstacles) against the predictions; observed = the probe box overlaps a true obstacle box within "
             "3 s. Per bin of predicted probability: probes, mean predicted, observed frequency.", ""]
     names = list(summaries)

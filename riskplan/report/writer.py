@@ -111,7 +111,8 @@ def write_report(directory: str | Path, reference_csv: str | Path | None = None,
     out += ["## Outcomes", "", "Ours (harness failures, i.e. error / timeout rows, are counted as invalid):", ""]
     out.append(_md(["planner", "replan every", "runs", "success", "time limit", "collision", "invalid",
                     "of which harness failures"],
-                   [[e["label"], e["replan_every"], e["runs"]] + [f"{e[k]} ({_f(e[k + '_pct'])} %)" for k in OUTCOME_KEYS]
+                   [[e["label"], e["replan_every"], e["runs"]]
+                    + [f"{e[k]} ({_f(e[k + '_pct'])} %)" for k in OUTCOME_KEYS]
                     + [e["harness_failures"]] for e in ot]))
     out += ["", "Wilson 95 % intervals of the rates [%]:", ""]
 

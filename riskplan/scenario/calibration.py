@@ -9,7 +9,8 @@ the obstacles' *true* boxes.
 
 Probes: at each sampled step, from every moving obstacle j, an ego-sized box driving at 0.5, 1 and
 1.5 times j's current speed along j's current heading, from j's current centre and from centres
-shifted by +-1.75 m (half a lane) sideways; j itself is left out of both the predictions and the truth the probe is judged against.
+shifted by +-1.75 m (half a lane) sideways; j itself is left out of both the predictions and the
+truth the probe is judged against.
 They are independent of the predictor under test, so every predictor is judged on the same probes.
 """
 
@@ -95,7 +96,9 @@ class CalibrationData:
     steps: int = 0
 
     def arrays(self):
-        cat = (lambda v, dt=float: np.concatenate(v).astype(dt) if v else np.zeros(0, dt))
+        def cat(v, dt=float):
+            return np.concatenate(v).astype(dt) if v else np.zeros(0, dt)
+
         return cat(self.horizon, int), cat(self.d2), cat(self.error), cat(self.probe_p), cat(self.probe_hit, bool)
 
 

@@ -110,7 +110,8 @@ def simulate(scenario: Scenario, planner: Planner, predictor, config: SimConfig 
 
     A planner or predictor exception, a non-finite prediction or an unexecutable plan ends the run
     with outcome ``invalid``; it never propagates. A predictor with a ``prepare(scenario)`` method
-    (WaleNet) gets it called once before the loop; predictor time is recorded apart from planning time. ``progress`` (optional) is called with the time step after every step.
+    (WaleNet) gets it called once before the loop; predictor time is recorded apart from planning
+    time. ``progress`` (optional) is called with the time step after every step.
     """
     dt = scenario.dt
     state = scenario.ego_initial.copy()
