@@ -20,6 +20,8 @@ ORDER = [
     ("primitives.md", "MP-RBFN: data set, accuracy, inference"),
     ("mprbfn_ablation.md", "MP-RBFN layout ablation (ridge only)"),
     ("bench.md", "Benchmark runner, Frenetix baseline and report"),
+    ("prediction.md", "Prediction: WaleNet adapter cost"),
+    ("calibration.md", "Prediction calibration (ground truth, constant velocity, WaleNet)"),
 ]
 
 
