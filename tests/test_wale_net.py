@@ -186,3 +186,24 @@ def test_fast_forward_matches_the_network(loaded, bounds):
         ours = fast_forward(net, hist, nbrs, img).numpy()
     assert ref.shape == (40, len(inputs), 5)
     np.testing.assert_allclose(ours, ref, rtol=1e-4, atol=1e-4)
+
+
+def test_cache_lock(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from riskplan.scenario.wale_net import _acquire
+
+    target = tmp_path / "s.npz"
+    lock = _acquire(target, 0.0)
+    assert lock is not None and lock.read_text() == str(os.getpid())
+    assert _acquire(target, 0.0) is None  # held by a live process: gives up after wait_s
+    lock.unlink()
+    # a lock left by a dead process is taken over
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    target.with_suffix(".lock").write_text(dead.stdout.strip())
+    assert _acquire(target, 0.0) is not None
+    # once the file exists, a waiting process gets None (and loads it)
+    target.write_bytes(b"x")
+    assert _acquire(target, 5.0) is None

@@ -72,6 +72,8 @@ class WaleNetConfig:
     torch_threads : intra-op threads of torch (1: bench workers are processes, one per core)
     cache : keep each scenario's predictions in ``cache_dir`` (npz keyed by file hash and settings)
     cache_dir : folder of the cache (None: :func:`default_cache_dir`)
+    lock_wait_s : a process finding another one computing the same scenario waits this long for
+        its file before computing it too [s] (bench workers run the planners of one scenario together)
     """
 
     min_history: int = 10
@@ -80,6 +82,7 @@ class WaleNetConfig:
     torch_threads: int = 1
     cache: bool = True
     cache_dir: str | None = None
+    lock_wait_s: float = 900.0
 
     def __post_init__(self) -> None:
         if self.min_history < 1 or self.batch_size < 1 or self.torch_threads < 1:
@@ -406,13 +409,22 @@ class WaleNetPredictor:
                     return self._use(obstacles, table, t0)
                 except (OSError, KeyError, ValueError):
                     pass  # a damaged file is recomputed
-        table = self.compute(obstacles, load_lane_boundaries(scenario.path), scenario.dt)
+        lock = None
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-            np.savez_compressed(tmp, obstacle=table.obstacle, step=table.step, xy=table.xy, cov=table.cov,
-                                compute_s=table.compute_s, steps=table.steps)
-            os.replace(tmp, path)
+            lock = _acquire(path, self.config.lock_wait_s)
+            if lock is None and path.is_file():  # another process computed it meanwhile
+                return self.prepare(scenario)
+        try:
+            table = self.compute(obstacles, load_lane_boundaries(scenario.path), scenario.dt)
+            if path is not None:
+                tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+                np.savez_compressed(tmp, obstacle=table.obstacle, step=table.step, xy=table.xy, cov=table.cov,
+                                    compute_s=table.compute_s, steps=table.steps)
+                os.replace(tmp, path)
+        finally:
+            if lock is not None:
+                lock.unlink(missing_ok=True)
         return self._use(obstacles, table, t0)
 
     def prepare_steps(self, scenario, steps) -> ScenarioTable:
@@ -505,6 +517,43 @@ class WaleNetPredictor:
                 hd[q] = math.atan2(d[q - 1, 1], d[q - 1, 0]) if moving[q - 1] else hd[q - 1]
             heading[row] = hd
         return Predictions(base.ids, xy, heading, cov, base.size, base.valid, self.name)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _acquire(path: Path, wait_s: float) -> Path | None:
+    """Lock ``path`` for computing (``path.lock`` holding the pid); None once another process has made
+    ``path`` or after ``wait_s`` (then this process computes too, without the lock)."""
+    lock = path.with_suffix(".lock")
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            os.write(fd, str(os.getpid()).encode())
+            os.close(fd)
+            return lock
+        except FileExistsError:
+            pass
+        if path.is_file():
+            return None
+        try:
+            holder = int(lock.read_text() or "0")
+        except (OSError, ValueError):
+            holder = 0
+        if holder and not _alive(holder):  # a killed process left it
+            lock.unlink(missing_ok=True)
+            continue
+        if time.monotonic() > deadline:
+            return None
+        time.sleep(0.5)
 
 
 def load_lane_boundaries(scenario_path: str) -> LaneBoundaries:
