@@ -101,6 +101,26 @@ class ResultsTable:
                 csv.writer(fh).writerow(COLUMNS)
                 fh.flush()
                 os.fsync(fh.fileno())
+            return
+        self._upgrade_header()
+
+    def _upgrade_header(self) -> None:
+        """A table written with fewer columns (an older version) is rewritten with the current header,
+        its rows' new cells empty (atomically), so that appended rows match the header."""
+        with open(self.path, newline="") as fh:
+            reader = csv.reader(fh)
+            header = next(reader, None)
+            if header is None or tuple(header) == COLUMNS or not set(header) <= set(COLUMNS):
+                return
+            rows = [dict(zip(header, cells, strict=True)) for cells in reader if len(cells) == len(header)]
+        tmp = self.path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(COLUMNS)
+            w.writerows([[r.get(c, "") for c in COLUMNS] for r in rows])
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, self.path)
 
     def append(self, row: dict) -> None:
         """Append one row (missing columns empty, unknown keys an error), flushed and fsynced."""

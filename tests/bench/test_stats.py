@@ -103,3 +103,22 @@ def test_run_without_collision_has_no_flag():
     from riskplan.metrics.at_fault import run_at_fault
 
     assert run_at_fault(SimpleNamespace(outcome="success"), None, (L, W), REAR) is None
+
+
+def test_table_with_old_header_is_upgraded_before_appending(tmp_path):
+    import csv
+
+    from riskplan.bench.table import COLUMNS, ResultsTable
+
+    old = [c for c in COLUMNS if c not in ("at_fault", "predict_ms_median", "predict_prepare_s")]
+    with open(tmp_path / "results.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(old)
+        w.writerow(["s1" if c == "scenario" else "hybrid" if c == "planner" else "collision" if c == "outcome"
+                    else "1" if c == "replan_every" else "" for c in old])
+    table = ResultsTable(tmp_path)
+    table.append({"scenario": "s2", "planner": "hybrid", "predictor": "wale-net", "replan_every": 1,
+                  "outcome": "collision", "at_fault": False, "predict_ms_median": 1.5})
+    rows = table.read(strict=True)
+    assert [r["scenario"] for r in rows] == ["s1", "s2"]
+    assert rows[0]["at_fault"] is None and rows[1]["at_fault"] is False and rows[1]["predict_ms_median"] == 1.5
