@@ -21,6 +21,8 @@ ORDER = [
     ("mprbfn_ablation.md", "MP-RBFN layout ablation (ridge only)"),
     ("bench.md", "Benchmark runner, Frenetix baseline and report"),
     ("commonroad.md", "CommonRoad's official verdict against the project's judge"),
+    ("prediction.md", "Prediction: WaleNet adapter cost"),
+    ("calibration.md", "Prediction calibration (ground truth, constant velocity, WaleNet)"),
 ]
 
 

@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ("run", "bench", "report", "config", "dataset", "train", "doctor")
+COMMANDS = ("run", "bench", "report", "config", "calibrate", "dataset", "train", "doctor")
 
 
 class UserError(Exception):

@@ -19,16 +19,19 @@ COLUMNS = (
     "feasibility_detail", "plan_ms_median", "plan_ms_p95", "plan_ms_max", "plan_calls", "stage_ms",
     "min_obstacle_distance", "obstacle_cost", "steering_rate", "long_jerk", "fallbacks", "config_hash",
     "version", "wall_s", "worker", "finished_at", "scenario_file", "cr_valid", "cr_detail", "cr_cost",
-    "cost_function",
+    "cost_function", "at_fault", "predict_ms_median", "predict_prepare_s",
 )
 """Columns of results.csv. ``stage_ms`` is a JSON object of per-stage median times [ms];
 ``feasible`` is true / false / empty (not checked); outcomes are success, time_limit, collision,
 invalid (from the simulator's judge) or error, timeout (from the harness). ``cr_valid`` is CommonRoad's
 own verdict (``valid_solution``: goal reached, no collision, feasible) true / false / empty (not checked),
-``cr_cost`` the CommonRoad benchmark cost of ``cost_function``."""
+``cr_cost`` the CommonRoad benchmark cost of ``cost_function``. ``at_fault`` is true / false
+for collisions (riskplan.metrics.at_fault), empty otherwise; ``predict_ms_median`` is the median
+predictor call [ms] (not part of the planning time), ``predict_prepare_s`` the predictor's
+per-scenario preparation [s] (WaleNet: computing or loading the cached predictions)."""
 
 FLOAT_COLUMNS = ("plan_ms_median", "plan_ms_p95", "plan_ms_max", "min_obstacle_distance", "obstacle_cost",
-                 "steering_rate", "long_jerk", "wall_s", "cr_cost")
+                 "steering_rate", "long_jerk", "wall_s", "cr_cost", "predict_ms_median", "predict_prepare_s")
 INT_COLUMNS = ("replan_every", "steps", "plan_calls", "fallbacks")
 HARNESS_OUTCOMES = ("error", "timeout")
 
@@ -64,6 +67,8 @@ def parse_row(raw: dict) -> dict:
     row["feasible"] = True if feas == "true" else False if feas == "false" else None
     crv = row.get("cr_valid", "")
     row["cr_valid"] = True if crv == "true" else False if crv == "false" else None
+    fault = row.get("at_fault", "")
+    row["at_fault"] = True if fault == "true" else False if fault == "false" else None
     row["stage_ms"] = json.loads(row["stage_ms"]) if row.get("stage_ms") else {}
     return row
 
@@ -139,6 +144,26 @@ class ResultsTable:
                 csv.writer(fh).writerow(COLUMNS)
                 fh.flush()
                 os.fsync(fh.fileno())
+            return
+        self._upgrade_header()
+
+    def _upgrade_header(self) -> None:
+        """A table written with fewer columns (an older version) is rewritten with the current header,
+        its rows' new cells empty (atomically), so that appended rows match the header."""
+        with open(self.path, newline="") as fh:
+            reader = csv.reader(fh)
+            header = next(reader, None)
+            if header is None or tuple(header) == COLUMNS or not set(header) <= set(COLUMNS):
+                return
+            rows = [dict(zip(header, cells, strict=True)) for cells in reader if len(cells) == len(header)]
+        tmp = self.path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(COLUMNS)
+            w.writerows([[r.get(c, "") for c in COLUMNS] for r in rows])
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, self.path)
 
     def append(self, row: dict) -> None:
         """Append one row (missing columns empty, unknown keys an error), flushed and fsynced."""

@@ -34,8 +34,8 @@ def add_parser(sub) -> None:
     p.add_argument("--predictor", default="ground-truth",
                    help=f"how the planner predicts the other vehicles: {PREDICTORS} (default: ground-truth)")
     p.add_argument("--replan-every", type=int, default=None, metavar="K",
-                   help="plan every K steps and replay the plan in between (default: 1, or sim.replan_every "
-                        "of --config)")
+                   help="plan every K steps and replay the plan in between (default: 1, every step, for every "
+                        "planner, or sim.replan_every of --config; Frenetix's native period is 3)")
     p.add_argument("--config", metavar="FILE",
                    help="settings file (YAML from `riskplan config show`, or a bench's config.json)")
     p.add_argument("--set", dest="assignments", action="append", default=[], metavar="KEY=VALUE",
