@@ -129,7 +129,7 @@ def resolve_planner(name: str, config: BenchConfig) -> dict:
         planner, note = None, f"could not be built: {type(exc).__name__}: {exc}"
     own = getattr(planner, "replan_every", None)
     per = (settings.doc.get("replan_every") or {}).get(name) or (settings.doc.get("sim") or {}).get("replan_every")
-    replan = config.replan_every or (int(per) if per else None) or 1  # one period for all planners (the planner's own is only recorded)
+    replan = config.replan_every or (int(per) if per else None) or 1  # one period for all planners (own: recorded)
     resolved = {"planner": name, "replan_every": replan, "planner_default_replan_every": own,
                 "planner_config": _config_dict(getattr(planner, "config", None)), "predictor": config.predictor,
                 "horizon_steps": config.horizon_steps, "check_feasibility": config.check_feasibility}
