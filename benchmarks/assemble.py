@@ -14,6 +14,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ORDER = [
     ("summary.md", "Summary"),
+    ("session6.md", "2026-12-16: quick-50 under the calibrated constant-velocity predictor, one replanning period"),
+    ("hybrid_safety.md", "Hybrid safety changes (risk-checked fallback, trajectory threshold, candidates, jerk)"),
+    ("performance.md", "Performance: cost stage, collision probability on wide uncertainty, inference threads"),
     ("planner_timing.md", "Planning-cycle time (hybrid vs Frenetix's C++ core)"),
     ("closed_loop.md", "Closed loop on quick-50 and dev-600"),
     ("risk.md", "Collision probability"),
