@@ -14,6 +14,13 @@ import sys
 COMMANDS = ("run", "bench", "report", "config", "calibrate", "dataset", "train", "doctor")
 
 
+def add_settings_arguments(p: argparse.ArgumentParser, config_help: str) -> None:
+    """``--config FILE`` and ``--set KEY=VALUE`` (repeatable, into ``args.assignments``), as run and bench take them."""
+    p.add_argument("--config", metavar="FILE", help=config_help)
+    p.add_argument("--set", dest="assignments", action="append", default=[], metavar="KEY=VALUE",
+                   help="change one setting, e.g. planners.hybrid.sampling.dx=1.5 (repeatable)")
+
+
 class UserError(Exception):
     """Bad input from the user: printed as one line on stderr, exit code 2."""
 

@@ -7,6 +7,8 @@ import sys
 
 
 def add_parser(sub) -> None:
+    from riskplan.cli import add_settings_arguments
+
     p = sub.add_parser(
         "bench", help="run planners on a folder of scenarios into a resumable results table",
         description="Run every (scenario, planner) job in closed loop and append one row per job to "
@@ -30,11 +32,8 @@ def add_parser(sub) -> None:
     p.add_argument("--no-feasibility", action="store_true", help="skip the drivability feasibility check")
     p.add_argument("--retry-errors", action="store_true", help="run again the jobs whose rows say error or timeout")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--config", metavar="FILE",
-                   help="settings file (YAML from `riskplan config show`, or the config.json of an earlier bench "
-                        "to reproduce its rows)")
-    p.add_argument("--set", dest="assignments", action="append", default=[], metavar="KEY=VALUE",
-                   help="change one setting, e.g. planners.hybrid.sampling.dx=1.5 (repeatable)")
+    add_settings_arguments(p, "settings file (YAML from `riskplan config show`, or the config.json of an earlier "
+                              "bench to reproduce its rows)")
     p.add_argument("--solutions", action="store_true",
                    help="write a CommonRoad solution file per run into DIR/solutions/PLANNER/")
     p.add_argument("--cost-function", default="WX1", metavar="ID",

@@ -20,6 +20,8 @@ log = logging.getLogger("riskplan.run")
 
 
 def add_parser(sub) -> None:
+    from riskplan.cli import add_settings_arguments
+
     p = sub.add_parser(
         "run", help="drive one CommonRoad scenario with one planner and say how it went",
         description="Drive the ego vehicle of one CommonRoad scenario with a planner, step by step, and judge "
@@ -36,10 +38,7 @@ def add_parser(sub) -> None:
     p.add_argument("--replan-every", type=int, default=None, metavar="K",
                    help="plan every K steps and replay the plan in between (default: 1, every step, for every "
                         "planner, or sim.replan_every of --config; Frenetix's native period is 3)")
-    p.add_argument("--config", metavar="FILE",
-                   help="settings file (YAML from `riskplan config show`, or a bench's config.json)")
-    p.add_argument("--set", dest="assignments", action="append", default=[], metavar="KEY=VALUE",
-                   help="change one setting, e.g. planners.hybrid.sampling.dx=1.5 (repeatable)")
+    add_settings_arguments(p, "settings file (YAML from `riskplan config show`, or a bench's config.json)")
     p.add_argument("--solution", metavar="DIR",
                    help="write the driven trajectory as a CommonRoad solution file into DIR")
     p.add_argument("--cost-function", default="WX1", metavar="ID",
