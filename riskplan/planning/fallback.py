@@ -28,13 +28,30 @@ def braking_trajectory(ego: np.ndarray, road, dt: float, n_steps: int, decel: fl
     Controls are clipped to the vehicle limits (steering rate, combined acceleration), so the
     result is executable by the model.
     """
+    return along_path_trajectory(ego, road, dt, n_steps, -decel, params, lateral_offset)
+
+
+def along_path_trajectory(ego: np.ndarray, road, dt: float, n_steps: int, accel: float,
+                          params: VehicleParams = BMW_320I, lateral_offset: float = 0.0) -> Trajectory:
+    """Follow the reference path (shifted ``lateral_offset`` [m] to the left) by pure pursuit with
+    a constant longitudinal acceleration ``accel`` [m/s^2]: below 0 brake to standstill, 0 hold the
+    speed, above 0 gain speed up to the path's reference velocity.
+
+    Controls are clipped to the vehicle limits (steering rate, combined acceleration), so the
+    result is executable by the model.
+    """
     state = np.asarray(ego, dtype=float).copy()
     states, controls = [state], []
     for _ in range(n_steps):
         v = state[2]
         s = float(road.project(state[None, :2])[0][0])
         v_delta = pure_pursuit_steering_rate(state, road, s, params=params, lateral_offset=lateral_offset)
-        a = -min(decel, params.a_max * longitudinal_room(state, params), v / dt)
+        room = params.a_max * longitudinal_room(state, params)
+        if accel < 0:
+            a = -min(-accel, room, v / dt)
+        else:
+            v_ref = float(road.velocity_at(np.array([s]))[0])
+            a = min(accel, room, max(v_ref - v, 0.0) / dt)
         u = np.array([a, v_delta])
         nxt = rk4_step(state, u, dt, params)
         nxt[2] = max(nxt[2], 0.0)
@@ -51,23 +68,37 @@ class FallbackConfig:
     Attributes
     ----------
     decels : braking decelerations [m/s^2], strongest first (the first is the tie-break winner)
+    accels : longitudinal accelerations [m/s^2] >= 0 of the options that keep going along the path
+        (0 holds the speed, > 0 regains the reference velocity), after the braking ones: braking
+        in front of traffic that keeps its speed, or inside a sharp turn, is not always safest
     lane_width : lateral shift of the lane-change options [m] (one lane to the left / right,
         offered where the road's lateral bounds leave room for the vehicle)
     primitives : lowest-risk network primitives offered besides the braking manoeuvres
     tie_tol : options whose probability is within this of the lowest count as equally safe; the
         first of them in family order (braking, strongest first, then primitives) is taken
+    late_contact : an option whose first contact with the road boundary is at least this many
+        steps ahead counts as clear (the planner replans long before it, as for its regular
+        candidates, ``HybridConfig.boundary_min_contact``); 0 counts only options that never touch
+    switch_margin : in the hybrid planner's degraded mode (no candidate below P_coll,max) a braking
+        manoeuvre replaces the selected candidate only if its collision probability is lower by
+        more than this (ours: a hard brake that is barely safer invites a rear-end collision with
+        traffic the prediction expects to keep its speed)
     """
 
     decels: tuple[float, ...] = (8.0, 5.0, 2.5)
+    accels: tuple[float, ...] = (0.0, 1.0)
     lane_width: float = 3.5
     primitives: int = 5
     tie_tol: float = 1e-4
+    late_contact: int = 10
+    switch_margin: float = 0.02
 
     def __post_init__(self) -> None:
         if not self.decels or min(self.decels) < 0 or self.lane_width <= 0 or self.primitives < 0 \
-                or self.tie_tol < 0:
+                or self.tie_tol < 0 or min(self.accels, default=0.0) < 0 or self.late_contact < 0 \
+                or self.switch_margin < 0:
             raise ValueError("FallbackConfig needs decels >= 0 (at least one), lane_width > 0, "
-                             "primitives >= 0, tie_tol >= 0")
+                             "primitives >= 0, tie_tol >= 0, accels >= 0, late_contact >= 0, switch_margin >= 0")
 
 
 @dataclass
@@ -95,9 +126,10 @@ class FallbackChoice:
 
 def fallback_family(ego: np.ndarray, road, dt: float, n_steps: int, config: FallbackConfig = FallbackConfig(),
                     params: VehicleParams = BMW_320I) -> list[tuple[str, Trajectory]]:
-    """Braking manoeuvres: every deceleration of ``config`` while keeping the current lateral
-    position, returning to the reference path (where that differs by > 0.3 m) and changing one
-    lane left / right (where the road bounds at the ego leave room), in that order."""
+    """Manoeuvres along the path: every deceleration of ``config`` (then every acceleration of
+    ``config.accels``) while keeping the current lateral position, returning to the reference path
+    (where that differs by > 0.3 m) and changing one lane left / right (where the road bounds at the
+    ego leave room), in that order."""
     ego = np.asarray(ego, dtype=float)
     s0, d0 = road.project(ego[None, :2])
     s0, d0 = float(s0[0]), float(d0[0])
@@ -114,17 +146,21 @@ def fallback_family(ego: np.ndarray, road, dt: float, n_steps: int, config: Fall
         for d, label in targets:
             out.append((f"brake {decel:.1f} m/s^2, {label}",
                         braking_trajectory(ego, road, dt, n_steps, decel, params, lateral_offset=d)))
+    for acc in config.accels:
+        name = "hold speed" if acc == 0 else f"accelerate {acc:.1f} m/s^2"
+        for d, label in targets:
+            out.append((f"{name}, {label}", along_path_trajectory(ego, road, dt, n_steps, acc, params, d)))
     return out
 
 
 def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, first_contact: np.ndarray,
-                    tie_tol: float = 1e-4) -> tuple[int, str]:
+                    tie_tol: float = 1e-4, late_contact: int = 0) -> tuple[int, str]:
     """Index of the safest option and why.
 
-    Among the options clear of the road boundary (``first_contact < 0``) the one with the lowest
-    ``p_coll``; options within ``tie_tol`` of it are equally safe and the first in list order
-    wins. Where every option touches the boundary, the latest first contact wins (then the lowest
-    probability).
+    Among the options clear of the road boundary (``first_contact < 0``, or at least
+    ``late_contact`` > 0 steps ahead) the one with the lowest ``p_coll``; options within
+    ``tie_tol`` of it are equally safe and the first in list order wins. Where every option
+    touches the boundary earlier, the latest first contact wins (then the lowest probability).
 
     Parameters
     ----------
@@ -134,11 +170,12 @@ def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, f
     """
     p = np.asarray(p_coll, dtype=float)
     fc = np.asarray(first_contact)
-    clear = fc < 0
+    clear = (fc < 0) | ((fc >= late_contact) if late_contact > 0 else False)
     if clear.any():
         p_min = p[clear].min()
         idx = int(np.flatnonzero(clear & (p <= p_min + tie_tol))[0])
-        why = f"lowest collision probability of the {int(clear.sum())} options clear of the road boundary"
+        late = f" (or touching it {late_contact} steps ahead or later)" if late_contact > 0 else ""
+        why = f"lowest collision probability of the {int(clear.sum())} options clear of the road boundary{late}"
     else:
         latest = fc.max()
         cand = np.flatnonzero(fc == latest)
@@ -149,7 +186,8 @@ def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, f
 
 def risk_checked_fallback(ego: np.ndarray, road, dt: float, n_steps: int, risk_fn, contact_fn,
                           extra: list[tuple[str, Trajectory]] = (), config: FallbackConfig = FallbackConfig(),
-                          params: VehicleParams = BMW_320I) -> FallbackChoice:
+                          params: VehicleParams = BMW_320I, first: tuple[str, Trajectory] | None = None,
+                          first_margin: float = 0.0) -> FallbackChoice:
     """Build the family, evaluate it and choose (see :func:`choose_fallback`).
 
     Parameters
@@ -157,12 +195,18 @@ def risk_checked_fallback(ego: np.ndarray, road, dt: float, n_steps: int, risk_f
     risk_fn : (K, N + 1, 5) states -> (K,) exact trajectory collision probability
     contact_fn : (N + 1, 5) states -> first step touching the road boundary, or -1
     extra : further (name, trajectory) options, after the braking ones (e.g. network primitives)
+    first : an option placed before the family (the planner's own selected trajectory in its
+        degraded mode); it wins unless another option is safer by more than ``first_margin``
     """
-    options = fallback_family(ego, road, dt, n_steps, config, params) + list(extra)
+    options = ([first] if first is not None else []) + fallback_family(ego, road, dt, n_steps, config, params) \
+        + list(extra)
     states = np.stack([t.states for _, t in options])
     p = np.asarray(risk_fn(states), dtype=float)
     fc = np.array([contact_fn(t.states) for _, t in options])
-    idx, why = choose_fallback(options, p, fc, config.tie_tol)
+    p_rank = p.copy()
+    if first is not None:
+        p_rank[0] -= first_margin  # the planner's own trajectory is kept unless clearly riskier
+    idx, why = choose_fallback(options, p_rank, fc, config.tie_tol, config.late_contact)
     name, traj = options[idx]
     n_touch = int((fc >= 0).sum())
     reason = f"{name} (P = {p[idx]:.2e}; {why}; {len(options)} options, {n_touch} touch the boundary)"

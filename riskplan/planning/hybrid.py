@@ -5,7 +5,10 @@ probability -> cost ranking -> MPC refinement of the best candidate (acados + HP
 only if the solver succeeds and the refined trajectory passes the limit check; else the next
 candidate, else the risk-checked fallback (:func:`riskplan.planning.fallback.risk_checked_fallback`).
 Candidates whose trajectory collision probability exceeds P_coll,max, and those whose footprint
-leaves the lateral road bounds, are rejected before ranking. ``rbfn-only`` executes the selected primitive unrefined.
+leaves the lateral road bounds (by more than the ego's footprint does now), are rejected before
+ranking. Where no candidate is below P_coll,max (degraded mode) all are ranked by the cost, whose
+collision term then dominates, and the selected trajectory is kept unless a fallback manoeuvre is
+safer by more than ``fallback.switch_margin``. ``rbfn-only`` executes the selected primitive unrefined.
 """
 
 from __future__ import annotations
@@ -76,6 +79,12 @@ class HybridPlanner:
         th = states[:, 4]
         return int(self._boundary.first_collision(footprint_centers(states[:, :2], th, self.params), th))
 
+    def _ego_excess(self, ego: np.ndarray, road) -> float:
+        """By how much [m] the ego's current footprint leaves the lateral road bounds (with the
+        cost's margin), 0 inside."""
+        e = road_excess(np.stack([ego, ego])[None], road, self.config.cost.road_margin, self.params)
+        return float(e.max())
+
     def _fallback_contact(self, states: np.ndarray, road) -> int:
         """First step of a fallback option touching the road boundary; without the map's boundary,
         the first step a footprint corner leaves the lateral road bounds (-1: clear)."""
@@ -86,10 +95,15 @@ class HybridPlanner:
 
     def _fallback(self, obs: Observation, road, reason: str, timings: dict, counts: dict, t0: float,
                   states: np.ndarray | None = None, p_traj: np.ndarray | None = None,
-                  total: np.ndarray | None = None) -> PlanResult:
+                  total: np.ndarray | None = None, selected: Trajectory | None = None,
+                  selected_status: str = "") -> PlanResult:
         """The risk-checked fallback: the family of braking manoeuvres plus the lowest-risk
         primitives (those within the vehicle limits where the planner refines), chosen by the exact
-        collision probability among those clear of the road boundary."""
+        collision probability among those clear of the road boundary.
+
+        ``selected`` (degraded mode: no candidate below P_coll,max) is the planner's own choice;
+        it is kept (not a fallback) unless a fallback option is safer by more than
+        ``fallback.switch_margin``."""
         cfg, p = self.config, self.params
         tf = time.perf_counter()
         extra = []
@@ -108,13 +122,20 @@ class HybridPlanner:
         def risk(x):
             return trajectory_risk(x, pred, cfg.sampling.ego_sigma, p, "exact")[0]
 
+        first = ("selected", selected) if selected is not None else None
         choice = risk_checked_fallback(np.asarray(obs.ego, float), road, obs.dt, cfg.sampling.n_steps, risk,
-                                       lambda x: self._fallback_contact(x, road), extra, cfg.fallback, p)
+                                       lambda x: self._fallback_contact(x, road), extra, cfg.fallback, p,
+                                       first=first, first_margin=cfg.fallback.switch_margin)
         counts["fallback_options"] = choice.n_options
         counts["fallback_touching"] = choice.n_touching
-        counts["fallback_primitive"] = int(choice.name.startswith("primitive"))
         timings["fallback"] = time.perf_counter() - tf
         timings["total"] = time.perf_counter() - t0
+        if selected is not None and choice.name == "selected":
+            counts["fallback_primitive"] = 0
+            return PlanResult(selected, f"degraded: {reason}; {selected_status} (P = {choice.p_coll:.2e}, "
+                              f"no fallback option safer by more than {cfg.fallback.switch_margin:g})", False,
+                              timings, counts)
+        counts["fallback_primitive"] = int(choice.name.startswith("primitive"))
         return PlanResult(choice.trajectory, f"fallback: {reason}; risk-checked: {choice.reason}", True,
                           timings, counts)
 
@@ -198,7 +219,20 @@ class HybridPlanner:
         if cfg.use_threshold:
             ok = p_traj <= sc.p_coll_max
         counts["rejected_traj_risk"] = int((~ok).sum())
-        off = terms["off_road"]
+        # degraded mode: no candidate below the threshold. Every candidate is ranked by the cost,
+        # whose collision term (w_coll (100 P)^2) then dominates, and the selected trajectory
+        # competes with the fallback family (see _fallback); not an immediate braking manoeuvre
+        degraded = ""
+        if not ok.any():
+            degraded = f"all {len(states)} candidates above P_coll,max = {sc.p_coll_max:g} (lowest {p_traj.min():.2e})"
+            ok = np.ones(len(states), bool)
+        counts["degraded"] = int(bool(degraded))
+        # the lateral road bounds, relative to where the ego is: a candidate is off the road when
+        # it leaves them by more than the ego's footprint already does now (a car starting close
+        # to the edge of a narrow lane must not make every candidate "off the road")
+        e0 = self._ego_excess(ego, road)
+        off = terms["road_excess"] > e0 + 1e-6
+        terms["off_road"] = off
         counts["off_road"] = int(off.sum())
         if (ok & ~off).any():
             counts["rejected_road"] = int((ok & off).sum())
@@ -211,9 +245,6 @@ class HybridPlanner:
             ok = rescued
         t5 = time.perf_counter()
         timings["cost"] = t5 - t4
-        if not ok.any():
-            return self._fallback(obs, road, f"all {len(states)} candidates above P_coll,max = {sc.p_coll_max:g} "
-                                  f"(lowest {p_traj.min():.2e})", timings, counts, t0, states, p_traj, terms["total"])
         acceptable = np.flatnonzero(ok)
         order = acceptable[np.argsort(terms["total"][acceptable], kind="stable")]
         # candidates in cost order whose primitive keeps clear of the map's road boundary (at most
@@ -238,13 +269,17 @@ class HybridPlanner:
         t6 = time.perf_counter()
         timings["boundary"] = t6 - t5
         if not cands:
-            return self._fallback(obs, road, f"the {len(touching)} cheapest candidates touch the road boundary "
+            pre = degraded + "; " if degraded else ""
+            return self._fallback(obs, road, f"{pre}the {len(touching)} cheapest candidates touch the road boundary "
                                   f"within {cfg.boundary_min_contact} steps", timings, counts, t0, states, p_traj,
                                   terms["total"])
         late = "" if min_contact < 0 else ", touches the road boundary late: replanning before it"
         if not cfg.use_refinement:
             best = states[cands[0]]
             traj = Trajectory(best, controls_from_states(best, obs.dt), obs.dt)
+            if degraded:
+                return self._fallback(obs, road, degraded, timings, counts, t0, states, p_traj, terms["total"],
+                                      selected=traj, selected_status=f"primitive #{int(cands[0])}{late}")
             timings["total"] = time.perf_counter() - t0
             return PlanResult(traj, f"ok (P = {p_traj[cands[0]]:.2e}{late})", False, timings, counts)
         failures = 0
@@ -256,7 +291,7 @@ class HybridPlanner:
                 status = res.status
                 continue
             # the refined trajectory must stay on the road where its primitive did
-            if not terms["off_road"][idx] and road_excess(res.states[None], road, cfg.cost.road_margin, p).max() > 0.0:
+            if not off[idx] and road_excess(res.states[None], road, cfg.cost.road_margin, p).max() > e0 + 1e-6:
                 failures += 1
                 status = "refined trajectory leaves the road"
                 continue
@@ -270,10 +305,14 @@ class HybridPlanner:
             timings["total"] = time.perf_counter() - t0
             counts["rejected_refinement"] = failures
             traj = Trajectory(res.states, res.controls, obs.dt)
+            if degraded:
+                return self._fallback(obs, road, degraded, timings, counts, t0, states, p_traj, terms["total"],
+                                      selected=traj, selected_status=f"refined #{int(idx)}, {res.status}{late}")
             return PlanResult(traj, f"ok (P = {p_traj[idx]:.2e}, {res.status}{late})", False, timings, counts)
         timings["refinement"] = time.perf_counter() - t6
         counts["rejected_refinement"] = failures
-        return self._fallback(obs, road, f"refinement failed for {failures} candidates ({status})", timings,
+        pre = degraded + "; " if degraded else ""
+        return self._fallback(obs, road, f"{pre}refinement failed for {failures} candidates ({status})", timings,
                               counts, t0, states, p_traj, terms["total"])
 
     def _a_prev(self, obs: Observation) -> float | None:

@@ -155,20 +155,28 @@ def official_check(cr_scenario, planning_problem_set, solution, cost_function: s
     """
     from commonroad_dc.feasibility import solution_checker as sc
 
+    from riskplan.scenario.commonroad_io import _adjacency_loops
+
     pset, sol = planning_problem_set, solution
+    # the checker's road-boundary construction (lane_sections) never returns on maps whose lanelet
+    # adjacency is cyclic (e.g. ZAM_Tutorial-1_2_T-1): valid_solution cannot give a verdict there
+    loops = _adjacency_loops(cr_scenario.lanelet_network)
     parts = {
         "start_state": lambda: sc.starts_at_correct_state(sol, pset),
         "goal_reached": lambda: sc.goal_reached(cr_scenario, pset, sol),
         "no_obstacle_collision": lambda: sc.obstacle_collision(cr_scenario, pset, sol),
         "feasible": lambda: _feasible_or_raise(sc, sol, cr_scenario.dt, pset),
     }
-    have_triangle = triangle_available()
+    have_triangle = triangle_available() and not loops
     if have_triangle:
         parts["no_boundary_collision"] = lambda: sc.boundary_collision(cr_scenario, pset, sol)
     checks: dict[str, bool | None] = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         valid, detail = None, "not checked (the optional triangle package is missing: ./setup.sh --with-checker)"
+        if loops:
+            detail = ("not checked (cyclic lanelet adjacency: the checker's road-boundary construction "
+                      "does not terminate on this map; the other parts were run)")
         if have_triangle:
             # valid_solution itself is the verdict; it raises at the first failed part, so the parts
             # are run one by one only when it does not pass, to name what failed
