@@ -23,6 +23,13 @@ def test_choose_fallback_rules():
     # every option touches: the latest contact, then the lowest probability
     idx, why = choose_fallback(opts, np.array([0.1, 0.9, 0.5, 0.2]), np.array([3, 12, 12, 7]))
     assert idx == 2 and "latest" in why
+    # late contact (at least late_contact steps ahead) counts as clear: the planner replans first
+    idx, why = choose_fallback(opts, np.array([0.1, 0.9, 0.5, 0.2]), np.array([3, 12, 12, 7]), late_contact=10)
+    assert idx == 2 and "latest" not in why and "10 steps ahead" in why
+    idx, _ = choose_fallback(opts, np.array([0.9, 0.05, 0.5, 0.2]), np.array([-1, 10, 12, 9]), late_contact=10)
+    assert idx == 1                                   # contact at step 10 = late_contact: clear enough
+    idx, _ = choose_fallback(opts, np.array([0.9, 0.05, 0.5, 0.2]), np.array([-1, 9, 12, 9]), late_contact=10)
+    assert idx == 2                                   # step 9 is too early
 
 
 def test_fallback_config_is_validated():
@@ -30,6 +37,51 @@ def test_fallback_config_is_validated():
         FallbackConfig(decels=())
     with pytest.raises(ValueError):
         FallbackConfig(lane_width=0.0)
+    with pytest.raises(ValueError):
+        FallbackConfig(accels=(-1.0,))
+    with pytest.raises(ValueError):
+        FallbackConfig(switch_margin=-0.1)
+
+
+def test_the_family_keeps_going_along_the_path_too(tmp_path):
+    """Besides braking, the family holds the speed and regains the reference velocity along the
+    path (a car stopping in front of traffic that keeps its speed is not safe): holding keeps v,
+    accelerating never exceeds the path's reference velocity, every option within the limits."""
+    from synthetic import straight_road_scenario
+
+    sc = load_scenario(straight_road_scenario(tmp_path / "s.xml", ego_v=6.0))
+    fam = dict(fallback_family(sc.ego_initial, sc.road, sc.dt, 30))
+    hold, acc = fam["hold speed, keep position"], fam["accelerate 1.0 m/s^2, keep position"]
+    np.testing.assert_allclose(hold.states[:, 2], 6.0, atol=1e-9)
+    v_ref = sc.road.velocity_at(sc.road.project(acc.states[:, :2])[0])
+    dv = np.diff(acc.states[:, 2])
+    assert np.all(dv >= -1e-9) and np.all(dv <= 0.1 + 1e-9) and np.all(acc.states[:, 2] <= v_ref.max() + 1e-9)
+    assert acc.states[-1, 2] > 6.0 + 2.0 or acc.states[-1, 2] >= v_ref.max() - 1e-6
+    for name, t in fam.items():
+        assert check_limits(t.states, t.controls).ok, name
+    assert list(fam)[0].startswith("brake 8.0")           # braking first: the tie-break winner
+
+
+def test_the_planners_own_trajectory_is_kept_unless_clearly_riskier(tmp_path):
+    """risk_checked_fallback with ``first`` (the hybrid's degraded mode): the planner's trajectory
+    wins unless a family option is safer by more than ``first_margin``."""
+    sc, pred = _rear_end_scene(tmp_path)
+
+    def risk(x):
+        return trajectory_risk(x, pred, 0.1)[0]
+
+    family = fallback_family(sc.ego_initial, sc.road, sc.dt, 30)
+    p = risk(np.stack([t.states for _, t in family]))
+    # the riskiest family member as "the planner's choice": a safer option replaces it ...
+    worst = int(np.argmax(p))
+    mine = ("selected", family[worst][1])
+    out = risk_checked_fallback(sc.ego_initial, sc.road, sc.dt, 30, risk, lambda x: -1, first=mine,
+                                first_margin=0.02)
+    assert out.name != "selected" and out.p_coll == pytest.approx(p.min())
+    # ... unless the margin covers the difference
+    out = risk_checked_fallback(sc.ego_initial, sc.road, sc.dt, 30, risk, lambda x: -1, first=mine,
+                                first_margin=float(p[worst] - p.min()) + 1e-3)
+    assert out.name == "selected"
 
 
 class _LeftWall:
@@ -66,8 +118,14 @@ def test_the_least_risky_fallback_is_chosen_unless_it_hits_the_road_boundary(tmp
     assert "lane change left" in free.name and free.p_coll == pytest.approx(p.min())
     assert free.p_coll < 0.9 and free.clear
     wall = _LeftWall()
-    walled = risk_checked_fallback(sc.ego_initial, sc.road, sc.dt, 30, risk,
-                                   lambda x: wall.first_collision(x[:, :2], x[:, 4]))
+    def contact(x):
+        return wall.first_collision(x[:, :2], x[:, 4])
+
+    # with the default late_contact a lane change meeting the wall 10 or more steps ahead may be taken
+    late = risk_checked_fallback(sc.ego_initial, sc.road, sc.dt, 30, risk, contact)
+    assert late.clear or contact(late.trajectory.states) >= FallbackConfig().late_contact
+    walled = risk_checked_fallback(sc.ego_initial, sc.road, sc.dt, 30, risk, contact,
+                                   config=FallbackConfig(late_contact=0))
     assert walled.clear and walled.trajectory.states[:, 1].max() <= 0.9
     assert "lane change left" not in walled.name and walled.n_touching > 0
     assert walled.p_coll > free.p_coll

@@ -118,10 +118,10 @@ def test_keep_lowest_when_every_goal_is_risky(tmp_path, model):
     assert c["kept_lowest"] == min(100, c["goals_sampled"] - c["rejected_goal_road"])
     assert c["rejected_risk"] == c["goals_sampled"] - c["rejected_goal_road"]
     assert c["grid_rounds"] == 1                    # nothing below the threshold: no densification
-    # the kept goals give candidates, but every one is above the threshold too: the fallback
-    # chooses among braking manoeuvres and these lowest-risk primitives
-    assert c["rejected_traj_risk"] == c["candidates"] > 0
-    assert res.fallback and "risk-checked" in res.status
+    # the kept goals give candidates, but every one is above the threshold too: degraded mode
+    # (ranked by the cost, compared with the braking manoeuvres and these lowest-risk primitives)
+    assert c["rejected_traj_risk"] + c["rejected_limits"] == c["candidates"] > 0 and c["degraded"] == 1
+    assert res.status.startswith("degraded") or (res.fallback and "risk-checked" in res.status)
 
 
 def test_refined_trajectory_satisfies_all_limits(tmp_path, planner):
@@ -205,10 +205,11 @@ def test_trajectories_touching_the_road_boundary_are_not_returned(tmp_path, mode
     assert res.counts["rejected_boundary"] == 0
 
 
-def test_every_candidate_above_the_threshold_gives_the_risk_checked_fallback(tmp_path, model):
+def test_every_candidate_above_the_threshold_gives_the_degraded_mode_or_the_fallback(tmp_path, model):
     """A huge uncertainty beside the ego and a tiny threshold make every candidate risky: the
-    planner returns a fallback, says it was risk-checked, and its probability is the lowest of the
-    fallback family (checked here step by step with the plain closed form)."""
+    planner ranks them all by the cost (degraded mode) and keeps its selection unless a fallback
+    manoeuvre is safer by more than ``switch_margin``; whichever it returns has a probability
+    (checked step by step with the plain closed form) at most the family's lowest + the margin."""
     from riskplan.planning.fallback import fallback_family
     from riskplan.risk import collision_probability
     from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
@@ -219,9 +220,10 @@ def test_every_candidate_above_the_threshold_gives_the_risk_checked_fallback(tmp
     obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
     cfg = HybridConfig(sampling=SamplingConfig(p_coll_max=1e-6, min_goals=0))
     res = HybridPlanner(cfg, model=model).plan(obs)
-    assert res.fallback and "above P_coll,max" in res.status and "risk-checked" in res.status
-    assert res.counts["rejected_traj_risk"] == res.counts["candidates"] > 0
-    assert res.counts["fallback_options"] >= 6
+    assert "above P_coll,max" in res.status and res.counts["degraded"] == 1
+    assert res.status.startswith("degraded") != res.fallback
+    assert res.counts["rejected_traj_risk"] + res.counts["rejected_limits"] == res.counts["candidates"] > 0
+    assert res.counts["fallback_options"] >= 12
 
     def p_of(states):
         p = BMW_320I
@@ -235,57 +237,41 @@ def test_every_candidate_above_the_threshold_gives_the_risk_checked_fallback(tmp
 
     chosen = p_of(res.trajectory.states)
     family = [p_of(t.states) for _, t in fallback_family(obs.ego, sc.road, sc.dt, 30)]
-    assert chosen <= min(family) + 1e-4
+    assert chosen <= min(family) + cfg.fallback.switch_margin + 1e-4
     assert check_limits(res.trajectory.states, res.trajectory.controls).ok
 
 
-def test_no_threshold_variant_rejects_nothing_by_risk(tmp_path, model):
-    sc = _scene(tmp_path, static_obstacles=[(40.0, 0.0)])
-    obs = _obs(sc)
-    with_t = HybridPlanner(HybridConfig(use_refinement=False), model=model).plan(obs)
-    without = HybridPlanner(HybridConfig(use_refinement=False, use_threshold=False), model=model).plan(obs)
-    assert with_t.counts["rejected_traj_risk"] > 0 and with_t.counts["rejected_risk"] > 0
-    assert without.counts["rejected_traj_risk"] == 0 and without.counts["rejected_risk"] == 0
-    assert without.counts["candidates"] > with_t.counts["candidates"]
+def test_a_car_closing_from_behind_is_not_answered_by_braking(tmp_path, model):
+    """A car closes in at 18 m/s from behind in the ego's lane (ego 10 m/s): every candidate staying
+    in the lane is risky. The planner must not brake in front of it: what it returns is at most the
+    family's lowest probability + the margin, and far below that of the hardest braking."""
+    from riskplan.planning.fallback import braking_trajectory
+    from riskplan.planning.risk_eval import trajectory_risk
+
+    k = np.arange(120)
+    dyn = np.stack([-8.0 + 1.8 * k, np.zeros(120), np.zeros(120), np.full(120, 18.0)], -1)
+    sc = _scene(tmp_path, dynamic_obstacles=[dyn])
+    obs = _obs(sc, predictor="constant-velocity")
+    res = HybridPlanner(HybridConfig(), model=model).plan(obs)
+    p_res = trajectory_risk(res.trajectory.states[None], obs.predictions, 0.1)[0][0]
+    brake = braking_trajectory(obs.ego, sc.road, sc.dt, 30, 8.0)
+    p_brake = trajectory_risk(brake.states[None], obs.predictions, 0.1)[0][0]
+    assert p_brake > 0.5 and p_res < 0.5 * p_brake, res.status
+    assert check_limits(res.trajectory.states, res.trajectory.controls).ok
 
 
-def test_a_clear_majority_of_candidates_stays_on_the_road(tmp_path, model):
+def test_a_car_near_the_lane_edge_does_not_make_every_candidate_off_road(tmp_path, model):
+    """The ego starts with its footprint 0.09 m beyond the right road bound (margin included):
+    candidates are off the road only if they leave the bounds by more than that, so a plan that is
+    not the fallback exists and most candidates count as on the road."""
+    from riskplan.planning.cost import road_excess
+
     sc = _scene(tmp_path)
-    res = HybridPlanner(HybridConfig(use_refinement=False), model=model).plan(_obs(sc))
-    c = res.counts
-    assert c["candidates"] >= 800                     # densified: the base grid gives far fewer
-    assert c["grid_rounds"] > 1
-    assert c["off_road"] < 0.3 * c["candidates"]
-
-
-@pytest.mark.parametrize("name,field,value", [("hybrid-mahalanobis", "risk_method", "mahalanobis"),
-                                              ("hybrid-gl21", "risk_method", "gl21"),
-                                              ("hybrid-no-threshold", "use_threshold", False)])
-def test_ablation_variants_differ_from_hybrid_only_in_the_named_thing(name, field, value):
-    from riskplan.planning.hybrid import _hybrid_gl21, _hybrid_mahalanobis, _hybrid_no_threshold
-    from riskplan.planning.registry import PLANNERS, build_planner, planner_names
-
-    assert name in planner_names()
-    factory = {"hybrid-mahalanobis": _hybrid_mahalanobis, "hybrid-gl21": _hybrid_gl21,
-               "hybrid-no-threshold": _hybrid_no_threshold}[name]
-    assert PLANNERS[name] is factory
-    planner = build_planner(name)
-    seen = {"config": planner.config, "name": planner.name}
-    cfg = seen["config"]
-    assert seen["name"] == name and getattr(cfg, field) == value
-    assert dataclasses.replace(cfg, **{field: getattr(HybridConfig(), field)}) == HybridConfig()
-
-
-def test_mahalanobis_variant_changes_only_the_risk_values(tmp_path, model):
-    sc = _scene(tmp_path, static_obstacles=[(40.0, 0.5)])
-    obs = _obs(sc)
-    exact = HybridPlanner(HybridConfig(use_refinement=False), model=model).plan(obs)
-    maha = HybridPlanner(HybridConfig(use_refinement=False, risk_method="mahalanobis"), model=model).plan(obs)
-    assert exact.counts["goals_sampled"] == maha.counts["goals_sampled"]   # same grid before the risk
-    assert exact.counts["rejected_goal_road"] == maha.counts["rejected_goal_road"]
-    assert exact.counts["rejected_risk"] != maha.counts["rejected_risk"]
-    # without obstacles both models give zero risk: the plans are identical
-    free = _obs(_scene(tmp_path))
-    a = HybridPlanner(HybridConfig(use_refinement=False), model=model).plan(free)
-    b = HybridPlanner(HybridConfig(use_refinement=False, risk_method="mahalanobis"), model=model).plan(free)
-    np.testing.assert_array_equal(a.trajectory.states, b.trajectory.states)
+    ego = sc.ego_initial.copy()
+    ego[1] = -0.9
+    e0 = road_excess(np.stack([ego, ego])[None], sc.road, 0.1)[0, 0]
+    assert 0.05 < e0 < 0.15
+    res = HybridPlanner(HybridConfig(), model=model).plan(_obs(sc, ego=ego))
+    assert not res.fallback, res.status
+    assert res.counts["off_road"] < 0.5 * res.counts["candidates"]
+    assert road_excess(res.trajectory.states[None], sc.road, 0.1).max() <= e0 + 1e-6

@@ -128,6 +128,11 @@ class HybridConfig:
     road_rescue : when every candidate leaves the lateral road bounds, those within this [m] of
         the smallest excess are ranked (else none would be)
     fallback : the family of fallback manoeuvres (:class:`riskplan.planning.fallback.FallbackConfig`)
+    max_combined_excess : candidates whose combined-acceleration constraint value
+        ``(a / a_bar)^2 + (a_lat / a_lat_max)^2 - 1`` exceeds this somewhere are dropped before
+        ranking (ours; 1.25: 1.5 times the ellipse; the refinement repairs mild violations, but a
+        primitive far outside the limits is refined into a different trajectory with a different
+        risk)
     """
 
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
@@ -146,6 +151,7 @@ class HybridConfig:
     use_threshold: bool = True
     road_rescue: float = 0.25
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
+    max_combined_excess: float = 1.25
 
     def __post_init__(self) -> None:
         from riskplan.planning.risk_eval import RISK_METHODS

@@ -96,7 +96,7 @@ class HybridPlanner:
     def _fallback(self, obs: Observation, road, reason: str, timings: dict, counts: dict, t0: float,
                   states: np.ndarray | None = None, p_traj: np.ndarray | None = None,
                   total: np.ndarray | None = None, selected: Trajectory | None = None,
-                  selected_status: str = "") -> PlanResult:
+                  selected_status: str = "", feas: np.ndarray | None = None) -> PlanResult:
         """The risk-checked fallback: the family of braking manoeuvres plus the lowest-risk
         primitives (those within the vehicle limits where the planner refines), chosen by the exact
         collision probability among those clear of the road boundary.
@@ -110,6 +110,7 @@ class HybridPlanner:
         if states is not None and len(states) and cfg.fallback.primitives:
             # lowest probability first, the cheaper first among equal ones
             order = np.argsort(p_traj, kind="stable") if total is None else np.lexsort((total, p_traj))
+            order = order[feas[order]] if feas is not None else order
             for idx in order[: 4 * cfg.fallback.primitives]:
                 if len(extra) >= cfg.fallback.primitives:
                     break
@@ -213,19 +214,27 @@ class HybridPlanner:
         t4 = time.perf_counter()
         timings["risk"] = t4 - t3
         terms = cost_terms(states, obs.dt, road, p_traj, cfg.cost, p)
+        # primitives far outside the acceleration ellipse cannot be executed, nor refined into
+        # something close to them (the refined trajectory would carry a different risk): dropped
+        # (unless every candidate is such)
+        feas = check_limits(states, controls_from_states(states, obs.dt), p, tol=1e-6).max_combined \
+            <= cfg.max_combined_excess
+        counts["rejected_limits"] = int((~feas).sum()) if feas.any() else 0
+        if not feas.any():
+            feas[:] = True
         # the risk threshold on the trajectory collision probability (paper: candidates are ranked
         # "using a multi-objective cost and a risk threshold"), then the lateral road bounds
-        ok = np.ones(len(states), bool)
+        ok = feas.copy()
         if cfg.use_threshold:
-            ok = p_traj <= sc.p_coll_max
-        counts["rejected_traj_risk"] = int((~ok).sum())
+            ok &= p_traj <= sc.p_coll_max
+        counts["rejected_traj_risk"] = int((feas & ~ok).sum())
         # degraded mode: no candidate below the threshold. Every candidate is ranked by the cost,
         # whose collision term (w_coll (100 P)^2) then dominates, and the selected trajectory
         # competes with the fallback family (see _fallback); not an immediate braking manoeuvre
         degraded = ""
         if not ok.any():
             degraded = f"all {len(states)} candidates above P_coll,max = {sc.p_coll_max:g} (lowest {p_traj.min():.2e})"
-            ok = np.ones(len(states), bool)
+            ok = feas.copy()
         counts["degraded"] = int(bool(degraded))
         # the lateral road bounds, relative to where the ego is: a candidate is off the road when
         # it leaves them by more than the ego's footprint already does now (a car starting close
@@ -272,18 +281,19 @@ class HybridPlanner:
             pre = degraded + "; " if degraded else ""
             return self._fallback(obs, road, f"{pre}the {len(touching)} cheapest candidates touch the road boundary "
                                   f"within {cfg.boundary_min_contact} steps", timings, counts, t0, states, p_traj,
-                                  terms["total"])
+                                  terms["total"], feas=feas)
         late = "" if min_contact < 0 else ", touches the road boundary late: replanning before it"
         if not cfg.use_refinement:
             best = states[cands[0]]
             traj = Trajectory(best, controls_from_states(best, obs.dt), obs.dt)
             if degraded:
                 return self._fallback(obs, road, degraded, timings, counts, t0, states, p_traj, terms["total"],
-                                      selected=traj, selected_status=f"primitive #{int(cands[0])}{late}")
+                                      selected=traj, selected_status=f"primitive #{int(cands[0])}{late}", feas=feas)
             timings["total"] = time.perf_counter() - t0
             return PlanResult(traj, f"ok (P = {p_traj[cands[0]]:.2e}{late})", False, timings, counts)
         failures = 0
         status = ""
+        best = None  # degraded mode: (P, index, result) of the least risky refined trajectory
         for idx in cands:
             res = self._refine(ego, states[idx], obs)
             if not res.success:
@@ -301,19 +311,34 @@ class HybridPlanner:
                 counts["rejected_boundary"] += 1
                 status = "refined trajectory touches the road boundary"
                 continue
+            # what is executed is the refined trajectory: its own collision probability decides
+            # (the MPC may move away from a primitive that breaks the vehicle limits)
+            p_ref = float(trajectory_risk(res.states[None], obs.predictions, sc.ego_sigma, p, cfg.risk_method)[0][0])
+            if degraded:
+                if best is None or p_ref < best[0]:
+                    best = (p_ref, idx, res)
+                continue
+            if cfg.use_threshold and p_ref > sc.p_coll_max:
+                failures += 1
+                counts["rejected_refined_risk"] = counts.get("rejected_refined_risk", 0) + 1
+                status = f"refined trajectory above P_coll,max (P = {p_ref:.2e})"
+                continue
             timings["refinement"] = time.perf_counter() - t6
             timings["total"] = time.perf_counter() - t0
             counts["rejected_refinement"] = failures
             traj = Trajectory(res.states, res.controls, obs.dt)
-            if degraded:
-                return self._fallback(obs, road, degraded, timings, counts, t0, states, p_traj, terms["total"],
-                                      selected=traj, selected_status=f"refined #{int(idx)}, {res.status}{late}")
-            return PlanResult(traj, f"ok (P = {p_traj[idx]:.2e}, {res.status}{late})", False, timings, counts)
+            return PlanResult(traj, f"ok (P = {p_ref:.2e}, {res.status}{late})", False, timings, counts)
         timings["refinement"] = time.perf_counter() - t6
         counts["rejected_refinement"] = failures
+        if best is not None:
+            p_ref, idx, res = best
+            traj = Trajectory(res.states, res.controls, obs.dt)
+            return self._fallback(obs, road, degraded, timings, counts, t0, states, p_traj, terms["total"],
+                                  selected=traj, selected_status=f"refined #{int(idx)}, {res.status}{late}",
+                                  feas=feas)
         pre = degraded + "; " if degraded else ""
         return self._fallback(obs, road, f"{pre}refinement failed for {failures} candidates ({status})", timings,
-                              counts, t0, states, p_traj, terms["total"])
+                              counts, t0, states, p_traj, terms["total"], feas=feas)
 
     def _a_prev(self, obs: Observation) -> float | None:
         """The acceleration [m/s^2] executed just before ``obs`` (the previous plan's control at
