@@ -227,3 +227,36 @@ def test_commonroad_table_counts_both_verdicts():
     (e,) = commonroad_table(rows)
     assert (e["runs"], e["success"], e["checked"], e["cr_valid"], e["agree"]) == (6, 5, 5, 2, 4)
     assert e["cost_median"] == 20.0
+
+
+def test_official_check_names_maps_it_cannot_judge_and_returns(tmp_path):
+    """On a map whose lanelet adjacency is cyclic the checker's road-boundary construction never
+    returns (ZAM_Tutorial-1_2_T-1 of the public set): the check must return (within a minute), say
+    why it gave no verdict, and still run the other parts."""
+    import signal
+
+    from synthetic import straight_road_scenario
+
+    from riskplan.scenario.cr_solution import build_solution, official_check, read_original
+
+    path = straight_road_scenario(tmp_path / "s.xml", ego_v=10.0, goal_x=60.0)
+    cr, pset = read_original(path)
+    l1, l2 = cr.lanelet_network.find_lanelet_by_id(1), cr.lanelet_network.find_lanelet_by_id(2)
+    l1.adj_right, l1.adj_right_same_direction = 2, True   # right of 1 is 2 and right of 2 is 1
+    l2.adj_right, l2.adj_right_same_direction = 1, True
+    from riskplan.scenario.commonroad_io import _adjacency_loops
+
+    assert _adjacency_loops(cr.lanelet_network)
+    k = np.arange(41)
+    states = np.stack([10.0 + 1.0 * k, np.zeros(41), np.full(41, 10.0), np.zeros(41), np.zeros(41)], -1)
+    pp = next(iter(pset.planning_problem_dict.values()))
+    sol = build_solution(cr.scenario_id, pp.planning_problem_id, states)
+    signal.signal(signal.SIGALRM, lambda *a: (_ for _ in ()).throw(TimeoutError("official_check hung")))
+    signal.alarm(60)
+    try:
+        chk = official_check(cr, pset, sol)
+    finally:
+        signal.alarm(0)
+    assert chk.valid is None and "cyclic lanelet adjacency" in chk.detail
+    assert chk.checks["feasible"] is True and chk.checks["no_obstacle_collision"] is True
+    assert chk.checks["no_boundary_collision"] is None

@@ -11,7 +11,7 @@ from riskplan.planning.fallback import FallbackConfig, choose_fallback, fallback
 from riskplan.planning.risk_eval import trajectory_risk
 from riskplan.scenario import load_scenario
 from riskplan.scenario.prediction import build_predictor
-from riskplan.vehicle import check_limits
+from riskplan.vehicle import BMW_320I, check_limits
 
 
 def test_choose_fallback_rules():
@@ -121,14 +121,52 @@ def test_the_least_risky_fallback_is_chosen_unless_it_hits_the_road_boundary(tmp
     def contact(x):
         return wall.first_collision(x[:, :2], x[:, 4])
 
-    # with the default late_contact a lane change meeting the wall 10 or more steps ahead may be taken
+    # by default an option meeting the wall only after the ego could stop (10 m/s / 8 m/s^2 = 1.25 s)
+    # plus 1 s, i.e. at step 23 or later, counts as clear
     late = risk_checked_fallback(sc.ego_initial, sc.road, sc.dt, 30, risk, contact)
-    assert late.clear or contact(late.trajectory.states) >= FallbackConfig().late_contact
+    assert late.clear or contact(late.trajectory.states) >= 23
     walled = risk_checked_fallback(sc.ego_initial, sc.road, sc.dt, 30, risk, contact,
-                                   config=FallbackConfig(late_contact=0))
+                                   config=FallbackConfig(late_contact_s=-1.0))
     assert walled.clear and walled.trajectory.states[:, 1].max() <= 0.9
     assert "lane change left" not in walled.name and walled.n_touching > 0
     assert walled.p_coll > free.p_coll
     for choice in (free, walled):
         assert check_limits(choice.trajectory.states, choice.trajectory.controls).ok
         np.testing.assert_allclose(choice.trajectory.states[0], sc.ego_initial)
+
+
+def test_the_batched_family_equals_the_one_option_rule(tmp_path):
+    """Oracle: every option of the (vectorised) family equals a step-by-step rollout with the
+    scalar pure-pursuit and longitudinal-room rules."""
+    from synthetic import straight_road_scenario
+
+    from riskplan.planning.tracking import longitudinal_room, pure_pursuit_steering_rate
+    from riskplan.vehicle.model import rk4_step
+
+    sc = load_scenario(straight_road_scenario(tmp_path / "s.xml", ego_v=9.0))
+    ego = sc.ego_initial.copy()
+    ego[1], ego[4] = 0.6, 0.05
+    road = sc.road
+    cfg = FallbackConfig()
+    fam = fallback_family(ego, road, sc.dt, 30, cfg)
+    assert len(fam) >= 2 * (len(cfg.decels) + len(cfg.accels))
+    for name, traj in fam:
+        accel = -float(name.split()[1]) if name.startswith("brake") else (
+            0.0 if name.startswith("hold") else float(name.split()[1]))
+        s0, d0 = road.project(ego[None, :2])
+        d = {"keep position": float(d0[0]), "to the reference path": 0.0,
+             "lane change left": float(d0[0]) + cfg.lane_width,
+             "lane change right": float(d0[0]) - cfg.lane_width}[name.split(", ")[1]]
+        x = ego.copy()
+        for k in range(30):
+            s = float(road.project(x[None, :2])[0][0])
+            vd = pure_pursuit_steering_rate(x, road, s, lateral_offset=d)
+            room = BMW_320I.a_max * longitudinal_room(x)
+            if accel < 0:
+                a = -min(-accel, room, x[2] / sc.dt)
+            else:
+                a = min(accel, room, max(float(road.velocity_at(np.array([s]))[0]) - x[2], 0.0) / sc.dt)
+            np.testing.assert_allclose(traj.controls[k], [a, vd], atol=1e-9, err_msg=name)
+            x = rk4_step(x, np.array([a, vd]), sc.dt)
+            x[2] = max(x[2], 0.0)
+            np.testing.assert_allclose(traj.states[k + 1], x, atol=1e-9, err_msg=name)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from riskplan.planning.tracking import longitudinal_room, pure_pursuit_steering_rate
+from riskplan.planning.tracking import longitudinal_room_batch, pure_pursuit_steering_rate_batch
 from riskplan.types import Trajectory
 from riskplan.vehicle.model import rk4_step
 from riskplan.vehicle.params import BMW_320I, VehicleParams
@@ -40,25 +40,42 @@ def along_path_trajectory(ego: np.ndarray, road, dt: float, n_steps: int, accel:
     Controls are clipped to the vehicle limits (steering rate, combined acceleration), so the
     result is executable by the model.
     """
-    state = np.asarray(ego, dtype=float).copy()
-    states, controls = [state], []
-    for _ in range(n_steps):
-        v = state[2]
-        s = float(road.project(state[None, :2])[0][0])
-        v_delta = pure_pursuit_steering_rate(state, road, s, params=params, lateral_offset=lateral_offset)
-        room = params.a_max * longitudinal_room(state, params)
-        if accel < 0:
-            a = -min(-accel, room, v / dt)
-        else:
-            v_ref = float(road.velocity_at(np.array([s]))[0])
-            a = min(accel, room, max(v_ref - v, 0.0) / dt)
-        u = np.array([a, v_delta])
+    states, controls = along_path_batch(ego, road, dt, n_steps, np.array([accel]), np.array([lateral_offset]),
+                                        params)
+    return Trajectory(states[0], controls[0], dt)
+
+
+def along_path_batch(ego: np.ndarray, road, dt: float, n_steps: int, accels: np.ndarray, offsets: np.ndarray,
+                     params: VehicleParams = BMW_320I) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`along_path_trajectory` for K (acceleration, lateral offset) pairs at once.
+
+    Returns
+    -------
+    states : (K, n_steps + 1, 5); controls : (K, n_steps, 2)
+    """
+    accels = np.asarray(accels, dtype=float)
+    offsets = np.asarray(offsets, dtype=float)
+    k = accels.shape[0]
+    state = np.repeat(np.asarray(ego, dtype=float)[None], k, axis=0)
+    states = np.empty((k, n_steps + 1, 5))
+    controls = np.empty((k, n_steps, 2))
+    states[:, 0] = state
+    brake = accels < 0
+    for i in range(n_steps):
+        v = state[:, 2]
+        s = road.project(state[:, :2])[0]
+        v_delta = pure_pursuit_steering_rate_batch(state, road, s, params=params, lateral_offset=offsets)
+        room = params.a_max * longitudinal_room_batch(state, params)
+        v_ref = road.velocity_at(s)
+        a = np.where(brake, -np.minimum(np.minimum(-accels, room), v / dt),
+                     np.minimum(np.minimum(accels, room), np.maximum(v_ref - v, 0.0) / dt))
+        u = np.stack([a, v_delta], -1)
         nxt = rk4_step(state, u, dt, params)
-        nxt[2] = max(nxt[2], 0.0)
-        states.append(nxt)
-        controls.append(u)
+        nxt[:, 2] = np.maximum(nxt[:, 2], 0.0)
+        states[:, i + 1] = nxt
+        controls[:, i] = u
         state = nxt
-    return Trajectory(np.array(states), np.array(controls), dt)
+    return states, controls
 
 
 @dataclass(frozen=True)
@@ -76,9 +93,10 @@ class FallbackConfig:
     primitives : lowest-risk network primitives offered besides the braking manoeuvres
     tie_tol : options whose probability is within this of the lowest count as equally safe; the
         first of them in family order (braking, strongest first, then primitives) is taken
-    late_contact : an option whose first contact with the road boundary is at least this many
-        steps ahead counts as clear (the planner replans long before it, as for its regular
-        candidates, ``HybridConfig.boundary_min_contact``); 0 counts only options that never touch
+    late_contact_s : an option whose first contact with the road boundary is later than the time
+        the strongest braking needs to stop from the current speed plus this margin [s] counts as
+        clear (the planner replans long before it and can still stop); < 0 counts only options
+        that never touch
     switch_margin : in the hybrid planner's degraded mode (no candidate below P_coll,max) a braking
         manoeuvre replaces the selected candidate only if its collision probability is lower by
         more than this (ours: a hard brake that is barely safer invites a rear-end collision with
@@ -90,15 +108,15 @@ class FallbackConfig:
     lane_width: float = 3.5
     primitives: int = 5
     tie_tol: float = 1e-4
-    late_contact: int = 10
+    late_contact_s: float = 1.0
     switch_margin: float = 0.02
 
     def __post_init__(self) -> None:
         if not self.decels or min(self.decels) < 0 or self.lane_width <= 0 or self.primitives < 0 \
-                or self.tie_tol < 0 or min(self.accels, default=0.0) < 0 or self.late_contact < 0 \
+                or self.tie_tol < 0 or min(self.accels, default=0.0) < 0 \
                 or self.switch_margin < 0:
             raise ValueError("FallbackConfig needs decels >= 0 (at least one), lane_width > 0, "
-                             "primitives >= 0, tie_tol >= 0, accels >= 0, late_contact >= 0, switch_margin >= 0")
+                             "primitives >= 0, tie_tol >= 0, accels >= 0, switch_margin >= 0")
 
 
 @dataclass
@@ -141,16 +159,20 @@ def fallback_family(ego: np.ndarray, road, dt: float, n_steps: int, config: Fall
         d = d0 + sign * config.lane_width
         if np.all(lo <= d) and np.all(d <= hi):
             targets.append((d, f"lane change {side}"))
-    out = []
+    names, accels, offsets = [], [], []
     for decel in config.decels:
         for d, label in targets:
-            out.append((f"brake {decel:.1f} m/s^2, {label}",
-                        braking_trajectory(ego, road, dt, n_steps, decel, params, lateral_offset=d)))
+            names.append(f"brake {decel:.1f} m/s^2, {label}")
+            accels.append(-decel)
+            offsets.append(d)
     for acc in config.accels:
         name = "hold speed" if acc == 0 else f"accelerate {acc:.1f} m/s^2"
         for d, label in targets:
-            out.append((f"{name}, {label}", along_path_trajectory(ego, road, dt, n_steps, acc, params, d)))
-    return out
+            names.append(f"{name}, {label}")
+            accels.append(acc)
+            offsets.append(d)
+    states, controls = along_path_batch(ego, road, dt, n_steps, np.array(accels), np.array(offsets), params)
+    return [(n, Trajectory(states[i], controls[i], dt)) for i, n in enumerate(names)]
 
 
 def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, first_contact: np.ndarray,
@@ -206,7 +228,11 @@ def risk_checked_fallback(ego: np.ndarray, road, dt: float, n_steps: int, risk_f
     p_rank = p.copy()
     if first is not None:
         p_rank[0] -= first_margin  # the planner's own trajectory is kept unless clearly riskier
-    idx, why = choose_fallback(options, p_rank, fc, config.tie_tol, config.late_contact)
+    late = 0
+    if config.late_contact_s >= 0:
+        late = int(np.ceil((float(ego[2]) / max(config.decels) + config.late_contact_s) / dt - 1e-9))
+        late = late if late <= n_steps else 0
+    idx, why = choose_fallback(options, p_rank, fc, config.tie_tol, late)
     name, traj = options[idx]
     n_touch = int((fc >= 0).sum())
     reason = f"{name} (P = {p[idx]:.2e}; {why}; {len(options)} options, {n_touch} touch the boundary)"

@@ -43,3 +43,28 @@ def longitudinal_room(state: np.ndarray, params: VehicleParams = BMW_320I) -> fl
     v, delta = state[2], state[3]
     lat = (v * v * math.tan(delta) / params.wheelbase / params.a_lat_max) ** 2
     return math.sqrt(max(0.0, 1.0 - lat)) * 0.999
+
+
+def pure_pursuit_steering_rate_batch(states: np.ndarray, road, s_ego: np.ndarray, lookahead_min: float = 4.0,
+                                     lookahead_gain: float = 0.8, lat_acc_fraction: float = 0.9,
+                                     response: float = 0.3, params: VehicleParams = BMW_320I,
+                                     lateral_offset: np.ndarray | float = 0.0) -> np.ndarray:
+    """:func:`pure_pursuit_steering_rate` for a batch: states (K, 5), arc lengths (K,) [m],
+    lateral offsets (K,) or scalar [m]; returns (K,) steering rates [rad/s]."""
+    x, y, v, delta, theta = states.T
+    lookahead = lookahead_min + lookahead_gain * v
+    off = np.broadcast_to(np.asarray(lateral_offset, dtype=float), v.shape)
+    target = road.to_global(s_ego + lookahead, off)
+    alpha = np.arctan2(target[:, 1] - y, target[:, 0] - x) - theta
+    delta_des = np.arctan2(2.0 * params.wheelbase * np.sin(alpha), lookahead)
+    tan_lim = lat_acc_fraction * params.a_lat_max * params.wheelbase / np.maximum(v * v, 1e-6)
+    delta_lim = np.minimum(params.delta_max, np.arctan(tan_lim))
+    delta_des = np.clip(delta_des, -delta_lim, delta_lim)
+    return np.clip((delta_des - delta) / response, -params.v_delta_max, params.v_delta_max)
+
+
+def longitudinal_room_batch(states: np.ndarray, params: VehicleParams = BMW_320I) -> np.ndarray:
+    """:func:`longitudinal_room` for states (K, 5): (K,) fractions."""
+    v, delta = states[:, 2], states[:, 3]
+    lat = (v * v * np.tan(delta) / params.wheelbase / params.a_lat_max) ** 2
+    return np.sqrt(np.maximum(0.0, 1.0 - lat)) * 0.999
