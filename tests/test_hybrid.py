@@ -275,3 +275,26 @@ def test_a_car_near_the_lane_edge_does_not_make_every_candidate_off_road(tmp_pat
     assert not res.fallback, res.status
     assert res.counts["off_road"] < 0.5 * res.counts["candidates"]
     assert road_excess(res.trajectory.states[None], sc.road, 0.1).max() <= e0 + 1e-6
+
+
+def test_the_last_plan_shifted_is_one_more_candidate(tmp_path, model):
+    """Consistency between cycles: after a plan is executed one step, the next cycle's candidates
+    include that plan shifted by one step (and extended by holding speed and steering); an ego
+    that did not follow the plan gets no such candidate."""
+    sc = _scene(tmp_path, static_obstacles=[(60.0, 0.0)])
+    planner = HybridPlanner(HybridConfig(), model=model)
+    planner.reset(sc)
+    first = planner.plan(_obs(sc))
+    assert first.counts["previous_plan"] == 0
+    ego1 = first.trajectory.states[1].copy()
+    second = planner.plan(_obs(sc, ego=ego1, k=1))
+    assert second.counts["previous_plan"] == 1
+    cand_states, cand_p = planner.last_candidates
+    np.testing.assert_allclose(cand_states[-1, :-1], first.trajectory.states[1:], atol=1e-12)
+    assert cand_states[-1, -1, 2] == pytest.approx(first.trajectory.states[-1, 2])  # speed held
+    assert cand_p.shape[0] == second.counts["candidates"]
+    off = ego1.copy()
+    off[1] += 0.3
+    planner.reset(sc)
+    planner.plan(_obs(sc))
+    assert planner.plan(_obs(sc, ego=off, k=1)).counts["previous_plan"] == 0

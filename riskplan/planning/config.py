@@ -133,6 +133,9 @@ class HybridConfig:
         ranking (ours; 1.25: 1.5 times the ellipse; the refinement repairs mild violations, but a
         primitive far outside the limits is refined into a different trajectory with a different
         risk)
+    reuse_previous : the last returned plan, shifted to the present (and extended by holding speed
+        and steering), is one more candidate each cycle, checked and ranked like the others (ours:
+        consistency between cycles; the paper's cycle starts afresh)
     """
 
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
@@ -152,6 +155,7 @@ class HybridConfig:
     road_rescue: float = 0.25
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
     max_combined_excess: float = 1.25
+    reuse_previous: bool = True
 
     def __post_init__(self) -> None:
         from riskplan.planning.risk_eval import RISK_METHODS

@@ -27,6 +27,7 @@ from riskplan.planning.sampling import footprint_on_road, sample_goals
 from riskplan.planning.timing import GoalTiming, timed_road
 from riskplan.types import Observation, PlanResult, Trajectory
 from riskplan.vehicle.limits import check_limits
+from riskplan.vehicle.model import rk4_step
 from riskplan.vehicle.params import BMW_320I, VehicleParams
 
 
@@ -208,6 +209,10 @@ class HybridPlanner:
             return self._fallback(obs, road, "no goal state inside the MP-RBFN training domain", timings,
                                   counts, t0)
         states[:, 0] = ego  # the primitive starts exactly at the observed state
+        prev = self._previous_plan(obs, states.shape[1]) if cfg.reuse_previous else None
+        counts["previous_plan"] = int(prev is not None)
+        if prev is not None:  # the last plan, shifted: one more candidate, checked like the others
+            states = np.concatenate([states, prev[None]], axis=0)
         counts["candidates"] = int(states.shape[0])
         p_traj, _ = trajectory_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)
         self.last_candidates = (states, p_traj)  # for rendering: (M, N + 1, 5) states, (M,) probabilities
@@ -339,6 +344,21 @@ class HybridPlanner:
         pre = degraded + "; " if degraded else ""
         return self._fallback(obs, road, f"{pre}refinement failed for {failures} candidates ({status})", timings,
                               counts, t0, states, p_traj, terms["total"], feas=feas)
+
+    def _previous_plan(self, obs: Observation, n1: int) -> np.ndarray | None:
+        """The last returned plan shifted to ``obs``'s time step and extended to ``n1`` states by
+        holding the speed and the steering angle (controls 0), or None where it does not start
+        at the observed state (it was not executed) or no longer covers the present."""
+        if self._last is None:
+            return None
+        k0, states, _ = self._last
+        shift = obs.time_step - k0
+        if not 0 < shift < len(states) or np.max(np.abs(states[shift] - obs.ego)) > 1e-6:
+            return None
+        out = list(states[shift:])
+        while len(out) < n1:
+            out.append(rk4_step(out[-1], np.zeros(2), obs.dt, self.params))
+        return np.array(out[:n1])
 
     def _a_prev(self, obs: Observation) -> float | None:
         """The acceleration [m/s^2] executed just before ``obs`` (the previous plan's control at
