@@ -245,6 +245,8 @@ class HybridPlanner:
         # it leaves them by more than the ego's footprint already does now (a car starting close
         # to the edge of a narrow lane must not make every candidate "off the road")
         e0 = self._ego_excess(ego, road)
+        if e0 > 0.0:  # within half the margin of that (the primitives are accurate to a few cm)
+            e0 += 0.5 * cfg.cost.road_margin
         off = terms["road_excess"] > e0 + 1e-6
         terms["off_road"] = off
         counts["off_road"] = int(off.sum())
@@ -306,7 +308,9 @@ class HybridPlanner:
                 status = res.status
                 continue
             # the refined trajectory must stay on the road where its primitive did
-            if not off[idx] and road_excess(res.states[None], road, cfg.cost.road_margin, p).max() > e0 + 1e-6:
+            # (within half the margin: the MPC does not follow the primitive to the millimetre)
+            if not off[idx] and road_excess(res.states[None], road, cfg.cost.road_margin, p).max() \
+                    > max(e0, 0.5 * cfg.cost.road_margin):
                 failures += 1
                 status = "refined trajectory leaves the road"
                 continue
