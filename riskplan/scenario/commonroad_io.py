@@ -296,11 +296,36 @@ class CommonRoadJudge:
                             orientation=float(heading), time_step=int(time_step))
         return bool(self._goal.is_reached(state))
 
-    def feasible(self, states: np.ndarray, dt: float) -> tuple[bool, str]:
+    def feasible(self, states: np.ndarray, dt: float, controls: np.ndarray | None = None) -> tuple[bool, str]:
+        """Whether the driven trajectory is feasible for CommonRoad's KS model of the BMW 320i.
+
+        Parameters
+        ----------
+        states : (N + 1, 5) driven states [x, y, v, delta, psi] (rear axle) [m, m, m/s, rad, rad]
+        dt : time step [s]
+        controls : optional (N, 2) inputs [a, v_delta] that drove each transition [m/s^2, rad/s]
+
+        Returns
+        -------
+        (feasible, detail)
+
+        Notes
+        -----
+        A transition is feasible when an input inside the checker's bounds (and friction circle)
+        reproduces it within the checker's tolerances (commonroad_dc's ``state_transition_feasibility``
+        and ``position_orientation_feasibility_criteria``). Where ``controls`` are given, the recorded
+        input is tried first with the checker's own forward simulation and criteria: if it passes, an
+        admissible input exists and the checker's SLSQP reconstruction (about 0.17 s a transition,
+        half a benchmark row's time) is skipped; only transitions it does not explain go to the
+        reconstruction. Without ``controls`` every transition is reconstructed, as
+        ``trajectory_feasibility`` does.
+        """
         from commonroad.common.solution import VehicleType as CRVehicleType
         from commonroad.scenario.state import KSState
-        from commonroad.scenario.trajectory import Trajectory
-        from commonroad_dc.feasibility.feasibility_checker import trajectory_feasibility
+        from commonroad_dc.feasibility.feasibility_checker import (
+            position_orientation_feasibility_criteria,
+            state_transition_feasibility,
+        )
         from commonroad_dc.feasibility.vehicle_dynamics import VehicleDynamics
 
         if len(states) < 2:
@@ -310,13 +335,22 @@ class CommonRoadJudge:
                       steering_angle=float(s[3]), velocity=float(s[2]), orientation=float(s[4]),
                       time_step=k) for k, s in enumerate(states)]
         dyn = VehicleDynamics.KS(CRVehicleType.BMW_320i)
+        use_controls = controls is not None and len(controls) == len(states) - 1
         try:
-            ok, inputs = trajectory_feasibility(Trajectory(0, ks), dyn, dt)
+            for k in range(len(ks) - 1):
+                if use_controls and np.all(np.isfinite(controls[k])):
+                    x0, _ = dyn.state_to_array(ks[k])
+                    x1, _ = dyn.state_to_array(ks[k + 1])
+                    u = np.array([controls[k][1], controls[k][0]], dtype=float)  # KS input: [v_delta, a]
+                    x1_sim = dyn.forward_simulation(x0, u, dt, throw=False)
+                    if x1_sim is not None and position_orientation_feasibility_criteria(x1, x1_sim, dyn):
+                        continue
+                ok, _ = state_transition_feasibility(ks[k], ks[k + 1], dyn, dt)
+                if not ok:
+                    return False, f"infeasible transition at step {k}"
         except Exception as exc:  # the checker raises on states it cannot reconstruct
             return False, f"checker error: {type(exc).__name__}"
-        if ok:
-            return True, "feasible"
-        return False, f"infeasible transition at step {len(inputs.state_list) - 1}"
+        return True, "feasible"
 
 
 def load_scenario(source, params: VehicleParams = BMW_320I, config: RoadConfig = RoadConfig(),

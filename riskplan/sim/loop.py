@@ -209,7 +209,7 @@ def _finish(scenario, planner, predictor, outcome, detail, states, controls, dt,
     controls_arr = np.asarray(controls, dtype=float).reshape(-1, 2)
     feasible, fdetail = None, "not checked"
     if config.check_feasibility and outcome != "invalid":
-        feasible, fdetail = scenario.judge.feasible(states_arr, dt)
+        feasible, fdetail = scenario.judge.feasible(states_arr, dt, controls_arr)
     n = max((len(p) for p in plans), default=0)
     plans_arr = None
     if plans:

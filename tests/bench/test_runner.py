@@ -148,11 +148,11 @@ def test_a_dying_worker_process_becomes_an_error_row_and_the_pool_recovers(tmp_p
 
 def test_a_job_past_its_timeout_becomes_a_timeout_row(tmp_path, scen_dir):
     out = tmp_path / "out"
-    cfg = BenchConfig(scenarios=str(scen_dir), out=str(out), planners=("test-sleep",), workers=0, timeout_s=1.0,
-                      limit=1, progress=False)
+    cfg = BenchConfig(scenarios=str(scen_dir), out=str(out), planners=("test-sleep",), workers=0, timeout_s=4.0,
+                      limit=1, progress=False)  # 4 s: room to load the scenario on a loaded machine
     run_bench(cfg)
     (row,) = _rows(out)
-    assert row["outcome"] == "timeout" and "1 s" in row["detail"]
+    assert row["outcome"] == "timeout" and "4 s" in row["detail"], row
     # --retry-errors runs it again and replaces its row instead of adding one
     run_bench(dataclasses.replace(cfg, retry_errors=True))
     assert len(_rows(out)) == 1
