@@ -115,13 +115,42 @@ def test_keep_lowest_when_every_goal_is_risky(tmp_path, model):
     cfg = HybridConfig(sampling=SamplingConfig(p_coll_max=1e-6))
     res = HybridPlanner(cfg, model=model).plan(obs)
     c = res.counts
-    assert c["kept_lowest"] == min(100, c["goals_sampled"] - c["rejected_goal_road"])
-    assert c["rejected_risk"] == c["goals_sampled"] - c["rejected_goal_road"]
+    in_domain = c["goals_sampled"] - c["rejected_goal_road"] - c["outside_domain"]
+    assert c["kept_lowest"] == min(100, in_domain)
+    assert c["rejected_risk"] == in_domain - c["kept_lowest"]
+    assert model.last_in_domain.all()  # the kept goals are goals the network can take
     assert c["grid_rounds"] == 1                    # nothing below the threshold: no densification
     # the kept goals give candidates, but every one is above the threshold too: degraded mode
     # (ranked by the cost, compared with the braking manoeuvres and these lowest-risk primitives)
     assert c["rejected_traj_risk"] + c["rejected_limits"] == c["candidates"] > 0 and c["degraded"] == 1
     assert res.status.startswith("degraded") or (res.fallback and "risk-checked" in res.status)
+
+
+def test_few_goals_below_the_threshold_are_topped_up_with_the_lowest_risk_others(tmp_path, model):
+    """Fewer than keep_lowest goals below P_coll,max: the lowest-risk others join them (up to
+    keep_lowest), and every goal is accounted for once."""
+    sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
+                                             + np.outer(np.arange(120), [1.0, 0, 0, 0])])
+    from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
+
+    pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
+    obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
+    probe = HybridPlanner(HybridConfig(sampling=SamplingConfig(min_goals=0)), model=model)
+    goals, p_goal = probe._goals(obs.ego, sc.road, pred, {}, {})
+    q = np.empty((len(goals), 8))
+    q[:, :5] = [obs.ego[0], obs.ego[1], obs.ego[4], obs.ego[2], obs.ego[3]]
+    q[:, 5:7], q[:, 7] = goals.xy, goals.theta
+    p_in = np.sort(p_goal[model.in_domain(q)])
+    assert len(p_in) > 150
+    threshold = 0.5 * (p_in[39] + p_in[40])  # 40 goals below it (ties aside)
+    n_below = int((p_in <= threshold).sum())
+    assert 0 < n_below < 100
+    cfg = HybridConfig(sampling=SamplingConfig(min_goals=0, p_coll_max=threshold))
+    c = HybridPlanner(cfg, model=model).plan(obs).counts
+    in_domain = c["goals_sampled"] - c["rejected_goal_road"] - c["outside_domain"]
+    assert in_domain == len(p_in)
+    assert c["kept_lowest"] == 100 - n_below and c["rejected_risk"] == in_domain - 100
+    assert c["goals_sampled"] == c["rejected_goal_road"] + c["rejected_risk"] + c["rejected_domain"] + c["candidates"]
 
 
 def test_refined_trajectory_satisfies_all_limits(tmp_path, planner):

@@ -24,7 +24,8 @@ class SamplingConfig:
     p_coll_max : collision threshold P_coll,max (Table "Parameter set": 0.01), applied to the goal
         states and to the trajectory collision probability of the candidates (paper: "ranked using a
         multi-objective cost and a risk threshold")
-    keep_lowest : goal states kept when all exceed the threshold (paper: 100)
+    keep_lowest : goal states kept, the lowest-risk first, when fewer are below the threshold
+        (paper: 100, when none is)
     ego_sigma : standard deviation of the ego position [m] in every risk evaluation (ours)
     min_goals : goal states wanted per cycle (ours, 900: about 800 candidates after the network's
         domain check): where the grid gives fewer (on-road, below

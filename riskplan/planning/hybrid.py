@@ -188,20 +188,34 @@ class HybridPlanner:
         goals, p_goal = self._goals(ego, road, obs.predictions, counts, timings)
         t2 = time.perf_counter()
         timings["sampling"] = t2 - t0 - timings["goal_risk"]  # grid and footprint check, every round
-        keep = p_goal <= sc.p_coll_max if cfg.use_threshold else np.ones(len(goals), bool)
-        counts["rejected_risk"] = int((~keep).sum())
-        if not keep.any():
-            keep = np.zeros(len(goals), bool)
-            keep[np.argsort(p_goal, kind="stable")[: sc.keep_lowest]] = True
-            counts["kept_lowest"] = int(keep.sum())
-        goals = goals.subset(np.flatnonzero(keep))
         q = np.empty((len(goals), 8))
         q[:, :5] = [ego[0], ego[1], ego[4], ego[2], ego[3]]
         q[:, 5:7] = goals.xy
         q[:, 7] = goals.theta
-        # one batched query; goals outside the network's training domain are dropped, never used
+        # goals outside the network's training domain are dropped before the threshold, so that
+        # the lowest-risk goals kept when every goal is risky are goals the network can take
+        # (dropping them after kept no candidate at all in some low-speed cycles)
+        dom = self.model.in_domain(q) if len(q) else np.zeros(0, bool)
+        counts["outside_domain"] = int((~dom).sum())
+        if dom.any():
+            goals, p_goal, q = goals.subset(np.flatnonzero(dom)), p_goal[dom], q[dom]
+        keep = p_goal <= sc.p_coll_max if cfg.use_threshold else np.ones(len(goals), bool)
+        counts["rejected_risk"] = int((~keep).sum())
+        if keep.sum() < sc.keep_lowest:
+            # fewer than keep_lowest goals below the threshold (paper: none): the lowest-risk others
+            # top them up to keep_lowest. Their trajectories face the same threshold; they matter
+            # where the few goals below it give no executable candidate (then degraded mode ranks
+            # them instead of the fallback taking over)
+            n_below = int(keep.sum())
+            order = np.argsort(np.where(keep, -1.0, p_goal), kind="stable")
+            keep[order[: sc.keep_lowest]] = True
+            counts["kept_lowest"] = int(keep.sum()) - n_below
+            counts["rejected_risk"] = int((~keep).sum())
+        goals, q = goals.subset(np.flatnonzero(keep)), q[keep]
+        # one batched query; what is outside the domain, or whose output breaks the vehicle limits,
+        # is dropped, never used
         states, inside = self.model.predict(q, out_of_domain="ignore", return_mask=True)
-        counts["rejected_domain"] = int((~inside).sum())
+        counts["rejected_domain"] = counts["outside_domain"] * int(dom.any()) + int((~inside).sum())
         states = states[inside]
         t3 = time.perf_counter()
         timings["inference"] = t3 - t2
