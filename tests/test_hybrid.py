@@ -104,7 +104,8 @@ def test_threshold_rejects_risky_goals_and_keeps_the_rest(tmp_path, model):
     assert 0 < overlapping <= c["rejected_risk"] <= near
 
 
-def test_keep_lowest_when_every_goal_is_risky(tmp_path, model):
+@pytest.mark.parametrize("top_up", [False, True])
+def test_keep_lowest_when_every_goal_is_risky(tmp_path, model, top_up):
     # a huge uncertainty on an obstacle beside the ego makes every goal state risky
     sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
                                              + np.outer(np.arange(120), [1.0, 0, 0, 0])])
@@ -112,13 +113,16 @@ def test_keep_lowest_when_every_goal_is_risky(tmp_path, model):
 
     pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
     obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
-    cfg = HybridConfig(sampling=SamplingConfig(p_coll_max=1e-6))
+    cfg = HybridConfig(sampling=SamplingConfig(p_coll_max=1e-6, top_up=top_up))
     res = HybridPlanner(cfg, model=model).plan(obs)
     c = res.counts
     in_domain = c["goals_sampled"] - c["rejected_goal_road"] - c["outside_domain"]
     assert c["kept_lowest"] == min(100, in_domain)
     assert c["rejected_risk"] == in_domain - c["kept_lowest"]
-    assert model.last_in_domain.all()  # the kept goals are goals the network can take
+    if top_up:
+        assert model.last_in_domain.all()  # the kept goals are goals the network can take
+    else:
+        assert c["outside_domain"] == 0
     assert c["grid_rounds"] == 1                    # nothing below the threshold: no densification
     # the kept goals give candidates, but every one is above the threshold too: degraded mode
     # (ranked by the cost, compared with the braking manoeuvres and these lowest-risk primitives)
@@ -127,15 +131,15 @@ def test_keep_lowest_when_every_goal_is_risky(tmp_path, model):
 
 
 def test_few_goals_below_the_threshold_are_topped_up_with_the_lowest_risk_others(tmp_path, model):
-    """Fewer than keep_lowest goals below P_coll,max: the lowest-risk others join them (up to
-    keep_lowest), and every goal is accounted for once."""
+    """top_up: fewer than keep_lowest goals below P_coll,max, and the lowest-risk others join them
+    (up to keep_lowest); every goal is accounted for once."""
     sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
                                              + np.outer(np.arange(120), [1.0, 0, 0, 0])])
     from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
 
     pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
     obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
-    probe = HybridPlanner(HybridConfig(sampling=SamplingConfig(min_goals=0)), model=model)
+    probe = HybridPlanner(HybridConfig(sampling=SamplingConfig(min_goals=0, top_up=True)), model=model)
     goals, p_goal = probe._goals(obs.ego, sc.road, pred, {}, {})
     q = np.empty((len(goals), 8))
     q[:, :5] = [obs.ego[0], obs.ego[1], obs.ego[4], obs.ego[2], obs.ego[3]]
@@ -145,7 +149,7 @@ def test_few_goals_below_the_threshold_are_topped_up_with_the_lowest_risk_others
     threshold = 0.5 * (p_in[39] + p_in[40])  # 40 goals below it (ties aside)
     n_below = int((p_in <= threshold).sum())
     assert 0 < n_below < 100
-    cfg = HybridConfig(sampling=SamplingConfig(min_goals=0, p_coll_max=threshold))
+    cfg = HybridConfig(sampling=SamplingConfig(min_goals=0, p_coll_max=threshold, top_up=True))
     c = HybridPlanner(cfg, model=model).plan(obs).counts
     in_domain = c["goals_sampled"] - c["rejected_goal_road"] - c["outside_domain"]
     assert in_domain == len(p_in)

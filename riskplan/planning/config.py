@@ -24,8 +24,10 @@ class SamplingConfig:
     p_coll_max : collision threshold P_coll,max (Table "Parameter set": 0.01), applied to the goal
         states and to the trajectory collision probability of the candidates (paper: "ranked using a
         multi-objective cost and a risk threshold")
-    keep_lowest : goal states kept, the lowest-risk first, when fewer are below the threshold
-        (paper: 100, when none is)
+    keep_lowest : goal states kept, the lowest-risk first, when none is below the threshold (paper: 100)
+    top_up : (ours, opt-in, planner ``hybrid-topup``; not yet measured in closed loop at scale) goals
+        outside the network's domain are dropped before the threshold, and where fewer than
+        ``keep_lowest`` goals are below it the lowest-risk others top them up to ``keep_lowest``
     ego_sigma : standard deviation of the ego position [m] in every risk evaluation (ours)
     min_goals : goal states wanted per cycle (ours, 900: about 800 candidates after the network's
         domain check): where the grid gives fewer (on-road, below
@@ -43,6 +45,7 @@ class SamplingConfig:
     n_theta_side: int = 2
     p_coll_max: float = 0.01
     keep_lowest: int = 100
+    top_up: bool = False
     ego_sigma: float = 0.1
     min_goals: int = 900
     densify_rounds: int = 2

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from riskplan.planning.config import HybridConfig
+from riskplan.planning.config import HybridConfig, SamplingConfig
 from riskplan.planning.cost import cost_terms, road_excess
 from riskplan.planning.fallback import risk_checked_fallback
 from riskplan.planning.refine import build_refiner, controls_from_states
@@ -192,18 +192,18 @@ class HybridPlanner:
         q[:, :5] = [ego[0], ego[1], ego[4], ego[2], ego[3]]
         q[:, 5:7] = goals.xy
         q[:, 7] = goals.theta
-        # goals outside the network's training domain are dropped before the threshold, so that
-        # the lowest-risk goals kept when every goal is risky are goals the network can take
-        # (dropping them after kept no candidate at all in some low-speed cycles)
-        dom = self.model.in_domain(q) if len(q) else np.zeros(0, bool)
+        # top_up (opt-in): goals outside the network's training domain are dropped before the
+        # threshold, so that the lowest-risk goals kept are goals the network can take (dropping
+        # them after kept no candidate at all in some low-speed cycles)
+        dom = self.model.in_domain(q) if sc.top_up and len(q) else np.ones(len(q), bool)
         counts["outside_domain"] = int((~dom).sum())
-        if dom.any():
+        if dom.any() and not dom.all():
             goals, p_goal, q = goals.subset(np.flatnonzero(dom)), p_goal[dom], q[dom]
         keep = p_goal <= sc.p_coll_max if cfg.use_threshold else np.ones(len(goals), bool)
         counts["rejected_risk"] = int((~keep).sum())
-        if keep.sum() < sc.keep_lowest:
-            # fewer than keep_lowest goals below the threshold (paper: none): the lowest-risk others
-            # top them up to keep_lowest. Their trajectories face the same threshold; they matter
+        if (keep.sum() < sc.keep_lowest) if sc.top_up else not keep.any():
+            # none below the threshold (paper; top_up: fewer than keep_lowest): the lowest-risk
+            # others make them up to keep_lowest. Their trajectories face the same threshold; they matter
             # where the few goals below it give no executable candidate (then degraded mode ranks
             # them instead of the fallback taking over)
             n_below = int(keep.sum())
@@ -412,6 +412,10 @@ def _hybrid_gl21():
     return HybridPlanner(HybridConfig(risk_method="gl21"), name="hybrid-gl21")
 
 
+def _hybrid_topup():
+    return HybridPlanner(HybridConfig(sampling=SamplingConfig(top_up=True)), name="hybrid-topup")
+
+
 def _hybrid_no_threshold():
     return HybridPlanner(HybridConfig(use_threshold=False), name="hybrid-no-threshold")
 
@@ -423,3 +427,4 @@ register("hybrid-timed", _hybrid_timed)
 register("hybrid-mahalanobis", _hybrid_mahalanobis)
 register("hybrid-gl21", _hybrid_gl21)
 register("hybrid-no-threshold", _hybrid_no_threshold)
+register("hybrid-topup", _hybrid_topup)  # opt-in goal top-up (SamplingConfig.top_up), to be measured
