@@ -274,6 +274,33 @@ def test_every_candidate_above_the_threshold_gives_the_degraded_mode_or_the_fall
     assert check_limits(res.trajectory.states, res.trajectory.controls).ok
 
 
+@pytest.mark.parametrize("refine", [True, False])
+def test_fallback_primitives_are_what_the_vehicle_model_drives(tmp_path, model, refine):
+    """hybrid: a primitive fallback option is the vehicle model driven by the primitive's controls
+    (the checker then finds every transition feasible); rbfn-only: the primitive itself."""
+    from riskplan.vehicle.model import rollout
+
+    sc = _scene(tmp_path)
+    obs = _obs(sc)
+    planner = HybridPlanner(HybridConfig(use_refinement=refine), model=model)
+    q = np.zeros((6, 8))
+    q[:, :5] = [obs.ego[0], obs.ego[1], obs.ego[4], obs.ego[2], obs.ego[3]]
+    q[:, 5] = obs.ego[0] + np.linspace(20.0, 30.0, 6)
+    q[:, 6] = obs.ego[1] + np.linspace(-1.0, 1.0, 6)
+    states = model.predict(q, out_of_domain="raise")
+    states[:, 0] = obs.ego
+    extra = planner._fallback_primitives(states, np.zeros(6), None, None, sc.dt)
+    assert len(extra) == min(6, planner.config.fallback.primitives) > 0
+    for name, traj in extra:
+        i = int(name.split("#")[1])
+        if refine:
+            np.testing.assert_allclose(traj.states, rollout(obs.ego, traj.controls, sc.dt), atol=1e-9)
+            assert sc.judge.feasible(traj.states, sc.dt) == (True, "feasible")  # full reconstruction
+            assert np.max(np.abs(traj.states[:, :2] - states[i, :, :2])) < 0.5  # close to the primitive
+        else:
+            np.testing.assert_array_equal(traj.states, states[i])
+
+
 def test_a_car_closing_from_behind_is_not_answered_by_braking(tmp_path, model):
     """A car closes in at 18 m/s from behind in the ego's lane (ego 10 m/s): every candidate staying
     in the lane is risky. The planner must not brake in front of it: what it returns is at most the

@@ -27,7 +27,7 @@ from riskplan.planning.sampling import footprint_on_road, sample_goals
 from riskplan.planning.timing import GoalTiming, timed_road
 from riskplan.types import Observation, PlanResult, Trajectory
 from riskplan.vehicle.limits import check_limits
-from riskplan.vehicle.model import rk4_step
+from riskplan.vehicle.model import rk4_step, rollout
 from riskplan.vehicle.params import BMW_320I, VehicleParams
 
 
@@ -107,18 +107,7 @@ class HybridPlanner:
         ``fallback.switch_margin``."""
         cfg, p = self.config, self.params
         tf = time.perf_counter()
-        extra = []
-        if states is not None and len(states) and cfg.fallback.primitives:
-            # lowest probability first, the cheaper first among equal ones
-            order = np.argsort(p_traj, kind="stable") if total is None else np.lexsort((total, p_traj))
-            order = order[feas[order]] if feas is not None else order
-            for idx in order[: 4 * cfg.fallback.primitives]:
-                if len(extra) >= cfg.fallback.primitives:
-                    break
-                u = controls_from_states(states[idx], obs.dt)
-                if cfg.use_refinement and not check_limits(states[idx], u, p, tol=1e-6).ok:
-                    continue
-                extra.append((f"primitive #{int(idx)}", Trajectory(states[idx], u, obs.dt)))
+        extra = self._fallback_primitives(states, p_traj, total, feas, obs.dt)
         pred = obs.predictions
 
         def risk(x):
@@ -140,6 +129,41 @@ class HybridPlanner:
         counts["fallback_primitive"] = int(choice.name.startswith("primitive"))
         return PlanResult(choice.trajectory, f"fallback: {reason}; risk-checked: {choice.reason}", True,
                           timings, counts)
+
+    def _fallback_primitives(self, states: np.ndarray | None, p_traj: np.ndarray | None, total: np.ndarray | None,
+                             feas: np.ndarray | None, dt: float) -> list[tuple[str, Trajectory]]:
+        """The lowest-risk candidates as fallback options (at most ``fallback.primitives``).
+
+        Where the planner refines (``hybrid``), an option is the vehicle model driven by the
+        primitive's finite-difference controls (the network's states are an approximation, a few
+        centimetres off the kinematics: executed raw, the drivability checker can find the
+        transition infeasible), kept if that rollout is within the limits; ``rbfn-only`` executes
+        the primitive itself, as it does its selections.
+
+        Parameters
+        ----------
+        states : (C, N + 1, 5) candidates; p_traj : (C,) their collision probability;
+        total : (C,) their cost (ties); feas : (C,) within the combined-acceleration filter
+        dt : step [s]
+        """
+        cfg, p = self.config, self.params
+        extra: list[tuple[str, Trajectory]] = []
+        if states is None or not len(states) or not cfg.fallback.primitives:
+            return extra
+        # lowest probability first, the cheaper first among equal ones
+        order = np.argsort(p_traj, kind="stable") if total is None else np.lexsort((total, p_traj))
+        order = order[feas[order]] if feas is not None else order
+        for idx in order[: 4 * cfg.fallback.primitives]:
+            if len(extra) >= cfg.fallback.primitives:
+                break
+            u = controls_from_states(states[idx], dt)
+            x = states[idx]
+            if cfg.use_refinement:
+                x = rollout(states[idx][0], u, dt, p)
+                if not (np.all(np.isfinite(x)) and check_limits(x, u, p, tol=1e-6).ok):
+                    continue
+            extra.append((f"primitive #{int(idx)}", Trajectory(x, u, dt)))
+        return extra
 
     def _goals(self, ego: np.ndarray, road, pred, counts: dict, timings: dict):
         """Goal states on the road grid whose footprint is on the road, densified until at least
