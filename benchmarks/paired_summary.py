@@ -1,0 +1,76 @@
+"""Paired outcome table of two planners in a bench results table (Markdown, for BENCHMARKS.md).
+
+    .venv/bin/python benchmarks/paired_summary.py OUT/results.csv [--planners hybrid,frenetix]
+
+Only scenarios both planners ran are counted. Rates carry Wilson 95 % intervals; every paired
+comparison is an exact McNemar test on the discordant scenarios (riskplan.report.stats).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+
+from riskplan.report.stats import exact_mcnemar, wilson_interval
+
+
+def _pct(k: int, n: int) -> str:
+    lo, hi = wilson_interval(k, n)
+    return f"{k} ({100 * k / n:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}])"
+
+
+def _fallback_run(row: dict) -> bool:
+    return int(row["fallbacks"] or 0) > 0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("table", help="results.csv written by riskplan bench")
+    ap.add_argument("--planners", default="hybrid,frenetix", help="two planner names, comma-separated")
+    args = ap.parse_args()
+    a_name, b_name = args.planners.split(",")
+    rows = list(csv.DictReader(open(args.table, newline="")))
+    by = {p: {r["scenario"]: r for r in rows if r["planner"] == p} for p in (a_name, b_name)}
+    common = sorted(set(by[a_name]) & set(by[b_name]))
+    n = len(common)
+    print(f"{n} scenarios both planners ran ({a_name}: {len(by[a_name])}, {b_name}: {len(by[b_name])})\n")
+    print("| planner | success [95 % CI] | time limit | collision [95 % CI] | at fault / not | invalid | feasible "
+          "| success and feasible (CommonRoad's rule) | runs with a fallback | median long. jerk [m/s^3] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    events = {}
+    for p in (a_name, b_name):
+        d = [by[p][s] for s in common]
+        suc = [r["outcome"] == "success" for r in d]
+        col = [r["outcome"] == "collision" for r in d]
+        af = [c and r["at_fault"] == "true" for c, r in zip(col, d, strict=True)]
+        feas = [r["feasible"] == "true" for r in d]
+        judged = sum(r["feasible"] in ("true", "false") for r in d)
+        sf = [s and f for s, f in zip(suc, feas, strict=True)]
+        events[p] = {"collisions": col, "at-fault collisions": af, "success": suc,
+                     "success with a feasible trajectory": sf}
+        tl = sum(r["outcome"] == "time_limit" for r in d)
+        inv = sum(r["outcome"] in ("invalid", "error", "timeout") for r in d)
+        jerk = [float(r["long_jerk"]) for r in d if r["long_jerk"] not in ("", "nan")]
+        print(f"| {p} | {_pct(sum(suc), n)} | {tl} | {_pct(sum(col), n)} | {sum(af)} / {sum(col) - sum(af)} | {inv} "
+              f"| {sum(feas)} / {judged} | {sum(sf)} | {sum(map(_fallback_run, d))} "
+              f"| {statistics.median(jerk):.2f} |")
+    print()
+    for name in events[a_name]:
+        x, y = events[a_name][name], events[b_name][name]
+        only_a = sum(i and not j for i, j in zip(x, y, strict=True))
+        only_b = sum(j and not i for i, j in zip(x, y, strict=True))
+        print(f"- {name}: {a_name} only {only_a} vs {b_name} only {only_b}, exact McNemar p = "
+              f"{exact_mcnemar(only_a, only_b):.2g}")
+    cols = [by[a_name][s] for s in common if by[a_name][s]["outcome"] == "collision"]
+    print(f"- {a_name} collisions: {len(cols)}, {sum(map(_fallback_run, cols))} in runs with a fallback "
+          f"({sum(_fallback_run(r) and r['at_fault'] == 'true' for r in cols)} of them at fault), "
+          f"{sum('road boundary' in r['detail'] for r in cols)} road-boundary, "
+          f"{sum('at step 0' in r['detail'] for r in cols)} at step 0 (before any planning)")
+    n_a = sum(events[a_name]["collisions"])
+    n_b = sum(events[b_name]["collisions"])
+    print(f"- collision ratio {a_name} / {b_name}: {n_a / max(n_b, 1):.2f}")
+
+
+if __name__ == "__main__":
+    main()
