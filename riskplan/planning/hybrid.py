@@ -221,8 +221,10 @@ class HybridPlanner:
         # them after kept no candidate at all in some low-speed cycles)
         dom = self.model.in_domain(q) if sc.top_up and len(q) else np.ones(len(q), bool)
         counts["outside_domain"] = int((~dom).sum())
+        dropped_outside = 0  # with no goal inside, all stay (the network's mask then drops them)
         if dom.any() and not dom.all():
             goals, p_goal, q = goals.subset(np.flatnonzero(dom)), p_goal[dom], q[dom]
+            dropped_outside = counts["outside_domain"]
         keep = p_goal <= sc.p_coll_max if cfg.use_threshold else np.ones(len(goals), bool)
         counts["rejected_risk"] = int((~keep).sum())
         if (keep.sum() < sc.keep_lowest) if sc.top_up else not keep.any():
@@ -239,7 +241,7 @@ class HybridPlanner:
         # one batched query; what is outside the domain, or whose output breaks the vehicle limits,
         # is dropped, never used
         states, inside = self.model.predict(q, out_of_domain="ignore", return_mask=True)
-        counts["rejected_domain"] = counts["outside_domain"] * int(dom.any()) + int((~inside).sum())
+        counts["rejected_domain"] = dropped_outside + int((~inside).sum())
         states = states[inside]
         t3 = time.perf_counter()
         timings["inference"] = t3 - t2

@@ -337,13 +337,12 @@ class CommonRoadJudge:
         dyn = VehicleDynamics.KS(CRVehicleType.BMW_320i)
         use_controls = controls is not None and len(controls) == len(states) - 1
         try:
+            xs = [dyn.state_to_array(s)[0] for s in ks] if use_controls else None
             for k in range(len(ks) - 1):
                 if use_controls and np.all(np.isfinite(controls[k])):
-                    x0, _ = dyn.state_to_array(ks[k])
-                    x1, _ = dyn.state_to_array(ks[k + 1])
                     u = np.array([controls[k][1], controls[k][0]], dtype=float)  # KS input: [v_delta, a]
-                    x1_sim = dyn.forward_simulation(x0, u, dt, throw=False)
-                    if x1_sim is not None and position_orientation_feasibility_criteria(x1, x1_sim, dyn):
+                    x1_sim = dyn.forward_simulation(xs[k], u, dt, throw=False)
+                    if x1_sim is not None and position_orientation_feasibility_criteria(xs[k + 1], x1_sim, dyn):
                         continue
                 ok, _ = state_transition_feasibility(ks[k], ks[k + 1], dyn, dt)
                 if not ok:
