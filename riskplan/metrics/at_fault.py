@@ -35,8 +35,18 @@ class AtFaultRule:
     rear_cone: float = 1.0
 
 
-def _colliders(center: np.ndarray, heading: float, ego_size, obstacles, k: int) -> np.ndarray:
-    """Indices of the obstacles whose box overlaps the ego box at step ``k`` (nearest one if none overlaps)."""
+def colliding_obstacles(center: np.ndarray, heading: float, ego_size, obstacles, k: int) -> np.ndarray:
+    """Indices of the obstacles whose box overlaps the ego box at step ``k`` (nearest one if none overlaps).
+
+    Parameters
+    ----------
+    center : (2,) ego footprint centre [m]; heading : [rad]; ego_size : (length, width) [m]
+    obstacles : ObstacleSet (true motion); k : time step
+
+    Returns
+    -------
+    (H,) int indices into ``obstacles`` (empty when no obstacle exists at ``k``)
+    """
     import shapely
 
     if k >= obstacles.n_steps:
@@ -75,7 +85,7 @@ def collision_at_fault(detail: str, state: np.ndarray, time_step: int, obstacles
     c, s = math.cos(th), math.sin(th)
     center = np.array([state[0] + rear_axle_to_center * c, state[1] + rear_axle_to_center * s])
     v_ego = float(state[2])
-    idx = _colliders(center, th, ego_size, obstacles, time_step)
+    idx = colliding_obstacles(center, th, ego_size, obstacles, time_step)
     if idx.size == 0:
         return True
     for i in idx:
