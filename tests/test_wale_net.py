@@ -188,6 +188,44 @@ def test_fast_forward_matches_the_network(loaded, bounds):
     np.testing.assert_allclose(ours, ref, rtol=1e-4, atol=1e-4)
 
 
+def test_sparse_scene_layers_match_the_dense_layers(loaded, bounds):
+    """Each sparse layer (sc_conv2..4) against the dense convolution + max-pool on real scene images,
+    and the active cells cover every cell that differs from the all-zero image's background."""
+    import torch
+    import torch.nn.functional as F
+
+    from riskplan.scenario.wale_net import (
+        SPARSE_LAYERS,
+        _load_network,
+        network_inputs,
+        scene_background,
+        sparse_conv_pool,
+        sparse_layer,
+    )
+
+    net, _ = _load_network(1)
+    o = loaded.obstacles
+    imgs = [network_inputs(observed(o, k), i, bounds, 30, 64.0)[2] for k in (10, 40) for i in range(o.n_obstacles)
+            if o.valid[i, k]]
+    img = torch.from_numpy(np.stack(imgs)[:, None]).float()
+    background = scene_background(net)
+    with torch.inference_mode():
+        dense = net.sc_maxpool(net.sc_conv1(img))
+        x = sparse_conv_pool(net.sc_conv1, img)
+        active = F.max_pool2d((F.pad(img[:, 0], (1, 1, 1, 1)) != 0).float()[:, None], 4, 2)[:, 0] > 0
+        xpad = F.pad(x.permute(0, 2, 3, 1), (0, 0, 1, 1, 1, 1))
+        for i in range(2, 2 + SPARSE_LAYERS):
+            dense = net.sc_maxpool(getattr(net, f"sc_conv{i}")(dense))
+            xpad, active = sparse_layer(getattr(net, f"sc_conv{i}"), xpad, active, background[i - 1])
+            ours = xpad[:, 1:-1, 1:-1].permute(0, 3, 1, 2)
+            assert ours.shape == dense.shape
+            np.testing.assert_allclose(ours.numpy(), dense.numpy(), rtol=1e-4, atol=1e-3)
+            assert float(xpad[:, 0].abs().max()) == 0.0 and float(xpad[:, :, -1].abs().max()) == 0.0  # padding
+            differs = (dense - background[i - 1][None]).abs().amax(1) > 1e-4
+            assert not bool((differs & ~active).any())
+            assert 0.0 < float(active.float().mean()) < 1.0  # really sparse, not everything computed
+
+
 def test_cache_lock(tmp_path):
     import os
     import subprocess

@@ -232,7 +232,7 @@ def _load_network(threads: int):
     return _NET
 
 
-def sparse_conv_pool(conv, img):
+def first_scene_layer(conv, img):
     """``maxpool2x2(conv(img))`` for WaleNet's first scene layer (3 x 3, 1 -> C channels, padding 1), sparse.
 
     The scene images are ~1 % non-zero: a pooled cell whose 4 x 4 input patch is all zero is the
@@ -244,7 +244,9 @@ def sparse_conv_pool(conv, img):
 
     Returns
     -------
-    (B, C, H / 2, W / 2) tensor
+    xpad : (B, H / 2 + 2, W / 2 + 2, C) tensor: the output, channels last, zero-padded by one cell
+        (the input of :func:`sparse_layer`)
+    active : (B, H / 2, W / 2) bool tensor: the cells that differ from the bias
     """
     import torch
     import torch.nn.functional as F
@@ -260,18 +262,101 @@ def sparse_conv_pool(conv, img):
     win = xp.unfold(1, 4, 2).unfold(2, 4, 2)  # (B, H/2, W/2, 4, 4) view: the input patch of each pooled cell
     active = F.max_pool2d((xp != 0).to(img.dtype)[:, None], 4, 2)[:, 0] > 0
     bi, ii, jj = torch.nonzero(active, as_tuple=True)
-    out = conv.bias.expand(b, h // 2, w // 2, ch).clone()  # channels last
+    out = _padded(b, h // 2, w // 2, ch, conv.bias)
     if bi.numel():
-        vals = (win[bi, ii, jj].reshape(-1, 16) @ eff).reshape(-1, 4, ch).amax(1) + conv.bias
-        out[bi, ii, jj] = vals
-    return out.permute(0, 3, 1, 2)  # NCHW shape, channels-last memory (the next convolutions run in it)
+        out[bi, ii + 1, jj + 1] = (win[bi, ii, jj].reshape(-1, 16) @ eff).reshape(-1, 4, ch).amax(1) + conv.bias
+    return out, active
+
+
+def _padded(b: int, h: int, w: int, c: int, fill):
+    """(b, h + 2, w + 2, c) tensor: ``fill`` (broadcast) inside, a zero border one cell wide."""
+    import torch
+
+    out = torch.empty(b, h + 2, w + 2, c, dtype=fill.dtype)
+    out[:, 1:-1, 1:-1] = fill
+    out[:, 0], out[:, -1], out[:, :, 0], out[:, :, -1] = 0.0, 0.0, 0.0, 0.0
+    return out
+
+
+def sparse_conv_pool(conv, img):
+    """:func:`first_scene_layer` as a (B, C, H / 2, W / 2) tensor (NCHW shape, channels-last memory)."""
+    return first_scene_layer(conv, img)[0][:, 1:-1, 1:-1].permute(0, 3, 1, 2)
+
+
+SPARSE_LAYERS = 3
+"""Scene layers after the first computed sparsely (sc_conv2..4, at 128, 64 and 32 pixels); from the
+fifth on more than a quarter of the cells differ from the background and the dense convolution is cheaper."""
+
+_BACKGROUND: dict[int, list] = {}
+
+
+def scene_background(net) -> list:
+    """Each scene layer's output (after its max-pool) for an all-zero image: list of (C, H, W) tensors.
+
+    The scene CNN has no activation between its layers (convolution, then max-pool), so a cell of a
+    layer's output differs from this background only where its receptive field touches a non-zero
+    input pixel; everywhere else it *is* the background (zero padding at the border included).
+    """
+    import torch
+    import torch.nn.functional as F
+
+    key = id(net)
+    if key not in _BACKGROUND:
+        out, x = [], torch.zeros(1, 1, 256, 256)
+        with torch.inference_mode():
+            for i in range(1, 9):
+                x = F.max_pool2d(getattr(net, f"sc_conv{i}")(x), 2)
+                out.append(x[0].clone())
+        _BACKGROUND[key] = out
+    return _BACKGROUND[key]
+
+
+def sparse_layer(conv, xpad, active, background):
+    """``maxpool2x2(conv(x))`` of one 3 x 3, padding-1 scene layer, computed only where it can differ
+    from the background.
+
+    Parameters
+    ----------
+    conv : torch Conv2d(C, O, 3, padding=1)
+    xpad : (B, H + 2, W + 2, C) tensor: the layer's input, channels last, zero-padded by one cell;
+        equal to the previous layer's background outside ``active``
+    active : (B, H, W) bool tensor: input cells that may differ from the background
+    background : (O, H / 2, W / 2) tensor: this layer's output for an all-zero image
+
+    Returns
+    -------
+    (B, H / 2 + 2, W / 2 + 2, O) padded output (channels last) and its (B, H / 2, W / 2) active cells.
+    A pooled cell's 4 x 4 input patch is gathered once and its four convolutions are one product
+    with a (16 C, 4 O) weight; the result equals the dense layer up to float rounding (tested).
+    """
+    import torch
+    import torch.nn.functional as F
+
+    b, hp, wp, c = xpad.shape
+    o = conv.out_channels
+    # a pooled cell (i, j) pools conv outputs 2i..2i+1, which read inputs 2i-1..2i+2: a 4-wide window
+    pooled = F.max_pool2d(active[:, None].to(xpad.dtype), 4, 2, padding=1)[:, 0] > 0
+    bi, ii, jj = torch.nonzero(pooled, as_tuple=True)
+    out = _padded(b, (hp - 2) // 2, (wp - 2) // 2, o, background.permute(1, 2, 0))
+    if bi.numel():
+        w = conv.weight.permute(2, 3, 1, 0)  # (3, 3, C, O)
+        eff = torch.zeros(4, 4, c, 4, o, dtype=w.dtype)
+        for pos, (di, dj) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+            eff[di:di + 3, dj:dj + 3, :, pos] = w
+        eff = eff.reshape(16 * c, 4 * o)
+        base = (bi * hp + 2 * ii) * wp + 2 * jj
+        offs = torch.tensor([r * wp + q for r in range(4) for q in range(4)])
+        patches = xpad.reshape(-1, c)[(base[:, None] + offs).reshape(-1)].reshape(-1, 16 * c)
+        out[bi, ii + 1, jj + 1] = (patches @ eff).reshape(-1, 4, o).amax(1) + conv.bias
+    return out, pooled
 
 
 def fast_forward(net, hist, nbrs, img):
-    """WaleNet's ``predictionNet.forward`` (its default decoder) with the first scene layer sparse.
+    """WaleNet's ``predictionNet.forward`` (its default decoder) with the first scene layers sparse.
 
     The same layers in the same order as the network's forward pass (checked against it by a test);
-    only ``maxpool(sc_conv1(img))`` is computed by :func:`sparse_conv_pool`.
+    ``maxpool(sc_conv1(img))`` is computed by :func:`first_scene_layer` and the next
+    :data:`SPARSE_LAYERS` by :func:`sparse_layer` (only the cells that differ from the background).
 
     Parameters
     ----------
@@ -286,9 +371,13 @@ def fast_forward(net, hist, nbrs, img):
     hist_enc = act(net.dyn_emb(h_hist.view(h_hist.shape[1], h_hist.shape[2])))
     _, h_nbrs = net.enc_lstm(act(net.ip_emb(nbrs)))
     nbrs_enc = h_nbrs.view(h_nbrs.shape[1], h_nbrs.shape[2])
-    x = sparse_conv_pool(net.sc_conv1, img)
-    for layer in (net.sc_conv2, net.sc_conv3, net.sc_conv4, net.sc_conv5, net.sc_conv6, net.sc_conv7, net.sc_conv8):
-        x = net.sc_maxpool(layer(x))
+    xpad, active = first_scene_layer(net.sc_conv1, img)
+    background = scene_background(net)
+    for i in range(2, 2 + SPARSE_LAYERS):
+        xpad, active = sparse_layer(getattr(net, f"sc_conv{i}"), xpad, active, background[i - 1])
+    x = xpad[:, 1:-1, 1:-1].permute(0, 3, 1, 2)
+    for i in range(2 + SPARSE_LAYERS, 9):
+        x = net.sc_maxpool(getattr(net, f"sc_conv{i}")(x))
     scene = x.squeeze(2).squeeze(2)
     soc = nbrs_enc.reshape(hist.shape[1], net.grid_size[1], net.grid_size[0], net.encoder_size).permute(0, 3, 2, 1)
     soc = net.soc_maxpool(act(net.conv_3x1(act(net.soc_conv(soc))))).view(-1, net.soc_embedding_size)
