@@ -358,3 +358,35 @@ def test_the_last_plan_shifted_is_one_more_candidate(tmp_path, model):
     planner.reset(sc)
     planner.plan(_obs(sc))
     assert planner.plan(_obs(sc, ego=off, k=1)).counts["previous_plan"] == 0
+
+
+@pytest.mark.parametrize("method", ["mahalanobis", "gl21"])
+def test_an_ablation_variant_uses_its_risk_model_in_every_stage(tmp_path, model, method, monkeypatch):
+    """hybrid-mahalanobis / hybrid-gl21 differ from hybrid only in the risk model: goals, candidates,
+    the refined trajectory and the fallback options are all evaluated with it (a fallback that
+    used the exact probability would make the ablation partly the hybrid)."""
+    import riskplan.planning.hybrid as hy
+    from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
+
+    used = []
+    real_traj, real_pose = hy.trajectory_risk, hy.pose_risk
+
+    def traj(*a, **k):
+        used.append(("trajectory", a[4] if len(a) > 4 else k.get("method")))
+        return real_traj(*a, **k)
+
+    def pose(*a, **k):
+        used.append(("goal", a[6] if len(a) > 6 else k.get("method")))
+        return real_pose(*a, **k)
+
+    monkeypatch.setattr(hy, "trajectory_risk", traj)
+    monkeypatch.setattr(hy, "pose_risk", pose)
+    sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
+                                             + np.outer(np.arange(120), [1.0, 0, 0, 0])])
+    pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
+    obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
+    cfg = HybridConfig(risk_method=method, sampling=SamplingConfig(p_coll_max=1e-6, min_goals=0))
+    res = HybridPlanner(cfg, model=model).plan(obs)
+    assert "above P_coll,max" in res.status and res.counts["fallback_options"] >= 12  # the fallback ran
+    assert {kind for kind, _ in used} == {"goal", "trajectory"}
+    assert {m for _, m in used} == {method}

@@ -110,8 +110,8 @@ class HybridPlanner:
         extra = self._fallback_primitives(states, p_traj, total, feas, obs.dt)
         pred = obs.predictions
 
-        def risk(x):
-            return trajectory_risk(x, pred, cfg.sampling.ego_sigma, p, "exact")[0]
+        def risk(x):  # the planner's own risk model (an ablation variant's approximation there too)
+            return trajectory_risk(x, pred, cfg.sampling.ego_sigma, p, cfg.risk_method)[0]
 
         first = ("selected", selected) if selected is not None else None
         choice = risk_checked_fallback(np.asarray(obs.ego, float), road, obs.dt, cfg.sampling.n_steps, risk,
