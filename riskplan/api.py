@@ -55,8 +55,10 @@ class RiskPlanner:
 
     Parameters
     ----------
-    planner : planner name (hybrid, rbfn-only, hybrid-timed, mpc-only, frenetix, follow)
-    predictor : obstacle predictor name (ground-truth, ground-truth-growing, constant-velocity)
+    planner : planner name (``riskplan.planning.registry.planner_names()``: hybrid, rbfn-only, mpc-only,
+        frenetix, follow and the hybrid variants)
+    predictor : obstacle predictor name (``riskplan.scenario.prediction.PREDICTORS``: ground-truth,
+        ground-truth-growing, constant-velocity, wale-net)
     settings : a :class:`riskplan.config_io.Settings` (e.g. from ``load_settings("my.yaml")``), or
         None for the defaults
     torch_threads : if given, ``torch.set_num_threads(torch_threads)`` (process-wide) for the

@@ -104,3 +104,15 @@ def test_render_writes_an_animation(tmp_path, capsys):
     assert main(["run", "--planner", "follow", "--render", str(out)]) == 0
     assert out.stat().st_size > 10_000
     assert re.search(r"render\s+", capsys.readouterr().out)
+
+
+def test_help_texts_name_every_planner_and_predictor():
+    """`riskplan run --help` lists exactly the registry's planners and the predictors by name."""
+    import re
+
+    from riskplan.commands.run import PLANNERS, PREDICTORS
+    from riskplan.planning.registry import planner_names
+    from riskplan.scenario.prediction import PREDICTORS as TABLE
+
+    assert sorted(re.findall(r"[a-z][a-z0-9-]*[a-z0-9]", PLANNERS.replace("variants", ""))) == sorted(planner_names())
+    assert [n.strip() for n in PREDICTORS.split(",")] == list(TABLE)
