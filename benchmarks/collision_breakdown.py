@@ -160,6 +160,13 @@ def analyse(row: dict, planner_name: str) -> dict:
     return out
 
 
+def _mode(row: dict, suffix: str) -> str:
+    """The row's mode for the table: its recorded mode, "initial" (step 0) or "early" (no plan 1 s before)."""
+    if row.get(f"mode{suffix}"):
+        return row[f"mode{suffix}"]
+    return "initial" if row.get("stage") == "initial state" else "early"
+
+
 def write_report(rows: list[dict], out: Path, planner: str, source: str) -> None:
     coll = [r for r in rows if r.get("outcome") == "collision"]
     lines = [f"# Collision breakdown: {planner} ({source})", "",
@@ -174,14 +181,15 @@ def write_report(rows: list[dict], out: Path, planner: str, source: str) -> None
     for suffix, when in (("_1s", "1 s before the collision"), ("", "of the last plan (one step before)")):
         lines += ["", f"| mode {when} | runs | at fault | median reported P | median Mahalanobis "
                   "of the hit obstacle | above 2 sigma |", "|---|---|---|---|---|---|"]
-        for mode in ("ok", "degraded", "fallback", "initial"):
-            sub = [r for r in coll if (r.get(f"mode{suffix}") or "initial") == mode]
+        for mode in ("ok", "degraded", "fallback", "initial", "early"):
+            sub = [r for r in coll if _mode(r, suffix) == mode]
             if not sub:
                 continue
             ps = [float(r[f"p_plan{suffix}"]) for r in sub if r.get(f"p_plan{suffix}") not in (None, "")]
             ps = [v for v in ps if not math.isnan(v)]
             md = [float(r[f"mahalanobis{suffix}"]) for r in sub if r.get(f"mahalanobis{suffix}") not in (None, "")]
-            lines.append(f"| {mode} | {len(sub)} | {sum(1 for r in sub if str(r.get('at_fault')) == 'True')} | "
+            label = "under 1 s into the run (no plan 1 s before)" if mode == "early" else mode
+            lines.append(f"| {label} | {len(sub)} | {sum(1 for r in sub if str(r.get('at_fault')) == 'True')} | "
                          f"{np.median(ps) if ps else float('nan'):.2e} | "
                          f"{np.median(md) if md else float('nan'):.2f} | {sum(1 for v in md if v > 2)} |")
         opts = collections.Counter(r.get(f"option{suffix}") or "?" for r in coll
