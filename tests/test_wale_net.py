@@ -245,3 +245,32 @@ def test_cache_lock(tmp_path):
     # once the file exists, a waiting process gets None (and loads it)
     target.write_bytes(b"x")
     assert _acquire(target, 5.0) is None
+
+
+def test_predict_command_fills_the_cache_the_bench_reads(tmp_path, capsys):
+    """`riskplan predict` computes a scenario's predictions into the cache; the predictor of a run
+    then loads them (from_cache) and gets the same numbers; a second pass computes nothing; a bad
+    file is reported as failed without ending the pass; bad arguments exit 2 with one line."""
+    import shutil
+
+    from riskplan.cli import main
+    from riskplan.scenario import load_scenario
+
+    folder = tmp_path / "sc"
+    folder.mkdir()
+    shutil.copy(SCENARIO, folder / SCENARIO.name)
+    (folder / "broken.xml").write_text("<commonRoad>")
+    cache = tmp_path / "cache"
+    args = ["predict", "--scenarios", str(folder), "--cache", str(cache), "--workers", "0", "--no-progress"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "1 computed, 0 already cached, 1 failed" in out and "failed broken.xml" in out
+    assert len(list(cache.glob("*.npz"))) == 1
+    p = WaleNetPredictor(WaleNetConfig(cache_dir=str(cache)))
+    table = p.prepare(load_scenario(str(SCENARIO)))
+    assert table.from_cache and len(table.step) > 0
+    assert main(args) == 0
+    assert "0 computed, 1 already cached" in capsys.readouterr().out
+    assert main(["predict", "--scenarios", str(folder), "--predictor", "constant-velocity"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nothing to precompute" in err[0]
