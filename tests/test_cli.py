@@ -114,5 +114,6 @@ def test_help_texts_name_every_planner_and_predictor():
     from riskplan.planning.registry import planner_names
     from riskplan.scenario.prediction import PREDICTORS as TABLE
 
-    assert sorted(re.findall(r"[a-z][a-z0-9-]*[a-z0-9]", PLANNERS.replace("variants", ""))) == sorted(planner_names())
+    package = [n for n in planner_names() if not n.startswith("test-")]  # other tests register test-* planners
+    assert sorted(re.findall(r"[a-z][a-z0-9-]*[a-z0-9]", PLANNERS.replace("variants", ""))) == sorted(package)
     assert [n.strip() for n in PREDICTORS.split(",")] == list(TABLE)
