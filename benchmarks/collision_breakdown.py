@@ -95,6 +95,7 @@ def analyse(row: dict, planner_name: str) -> dict:
     from riskplan.scenario import load_scenario
     from riskplan.scenario.prediction import build_predictor
     from riskplan.sim import SimConfig, simulate
+    from riskplan.sim.judge import center_of
     from riskplan.vehicle.params import BMW_320I
 
     scenario = load_scenario(row["scenario_file"])
@@ -118,8 +119,7 @@ def analyse(row: dict, planner_name: str) -> dict:
     flags = [s.startswith("fallback") for s in res.statuses]
     obstacles = scenario.obstacles
     th = float(res.states[kc, 4])
-    r = BMW_320I.rear_axle_to_center
-    center = res.states[kc, :2] + r * np.array([math.cos(th), math.sin(th)])
+    center = center_of(res.states[kc], BMW_320I.rear_axle_to_center)
     hit = None
     if not m["detail"].startswith("road boundary"):
         idx = colliding_obstacles(center, th, BMW_320I.size, obstacles, kc)
