@@ -188,6 +188,36 @@ def test_fast_forward_matches_the_network(loaded, bounds):
     np.testing.assert_allclose(ours, ref, rtol=1e-4, atol=1e-4)
 
 
+def test_adapter_reproduces_walenets_own_step(loaded, bounds):
+    """End to end against WaleNet's own ``WaleNet.step`` (its preprocessing, renderer and network).
+
+    WaleNet indexes ``prediction.trajectory.state_list`` (which starts at ``initial_time_step + 1``)
+    as if it started at the initial step, so its ``step(K)`` reads the positions up to step K + 1:
+    one step of the recorded future. The adapter reads only observed steps, so its prediction made
+    at step K + 1 must equal WaleNet's ``step(K)``, and its prediction at step K must not.
+    """
+    from commonroad.common.file_reader import CommonRoadFileReader
+    from prediction.main import WaleNet
+
+    sc, _ = CommonRoadFileReader(str(SCENARIO)).open()
+    o = loaded.obstacles
+    k = 35
+    table = WaleNetPredictor(WaleNetConfig(cache=False)).compute(o, bounds, loaded.dt, steps=[k, k + 1])
+    wn = WaleNet(scenario=sc)
+    checked = 0
+    for dyn in sc.dynamic_obstacles[:3]:
+        oid = dyn.obstacle_id
+        assert dyn.prediction.trajectory.state_list[0].time_step == dyn.initial_state.time_step + 1
+        out = wn.step(time_step=k, obstacle_id_list=[oid], scenario=sc)[oid]
+        i = int(np.flatnonzero(o.ids == oid)[0])
+        row = {int(s): r for r, (j, s) in enumerate(zip(table.obstacle, table.step, strict=True)) if j == i}
+        np.testing.assert_allclose(table.xy[row[k + 1]], np.asarray(out["pos_list"]), atol=1e-3)
+        np.testing.assert_allclose(table.cov[row[k + 1]], np.asarray(out["cov_list"]), atol=1e-2, rtol=1e-3)
+        assert np.abs(table.xy[row[k]] - np.asarray(out["pos_list"])).max() > 0.1  # the leaked step matters
+        checked += 1
+    assert checked == 3
+
+
 def test_sparse_scene_layers_match_the_dense_layers(loaded, bounds):
     """Each sparse layer (sc_conv2..4) against the dense convolution + max-pool on real scene images,
     and the active cells cover every cell that differs from the all-zero image's background."""
