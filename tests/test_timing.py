@@ -49,3 +49,30 @@ def test_road_model_cap_defaults_to_the_reference():
     s = np.linspace(0, 10, n)
     r = RoadModel(s, np.stack([s, 0 * s], -1), 0 * s, 0 * s, 1 + 0 * s, 1 + 0 * s, np.full(n, 7.0), 9.0)
     np.testing.assert_array_equal(r.velocity_cap_at(np.array([2.0])), [7.0])
+
+
+def test_the_fused_road_frame_sees_the_timed_reference():
+    """The cost's road frame (riskplan.scenario.projection.road_frame, which interpolates the
+    road's ``v_ref`` array itself) must track the timed reference, not the static one: before
+    this was fixed, ``hybrid-timed`` planned exactly as ``hybrid``."""
+    from riskplan.scenario.projection import road_frame
+
+    road = _road()
+    rng = np.random.default_rng(3)
+    n_c, n_t = 200, 30                          # >= GRID_MIN_POINTS: the fused (numba) path
+    s0 = rng.uniform(5.0, 190.0, (n_c, 1)) + 0.5 * np.arange(n_t)
+    states = np.stack([s0, rng.uniform(-1, 1, (n_c, n_t)), np.full((n_c, n_t), 8.0),
+                       np.zeros((n_c, n_t)), np.zeros((n_c, n_t))], -1)
+    corners = np.array([(3.68, 0.805), (3.68, -0.805), (-0.83, 0.805), (-0.83, -0.805)])
+    for v_base in (3.0, 10.0, 20.0):
+        tr = TimedRoad(road, v_base)
+        got = road_frame(tr, states, corners, 0.1)
+        np.testing.assert_allclose(got["v_ref"], tr.velocity_at(got["s"]), rtol=0, atol=1e-9)
+        # oracle: min(v_base, cap) read off the closed-form profile (12 m/s, 5 m/s from 150 m on;
+        # the cap ramps between the grid nodes at 149.5 and 150 m)
+        s = got["s"]
+        far = np.abs(s - 149.75) > 0.5
+        want = np.minimum(v_base, np.where(s < 150.0, 12.0, 5.0))
+        np.testing.assert_allclose(got["v_ref"][far], want[far], rtol=0, atol=1e-9)
+    static = road_frame(road, states, corners, 0.1)["v_ref"]
+    assert not np.allclose(static, road_frame(TimedRoad(road, 11.0), states, corners, 0.1)["v_ref"])

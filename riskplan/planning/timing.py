@@ -63,13 +63,17 @@ class TimedRoad:
     def __init__(self, road, v_base: float) -> None:
         self._road = road
         self.v_base = float(v_base)
+        # the timed profile on the road's grid: consumers that read the array (the fused road frame
+        # of riskplan.scenario.projection interpolates ``road.v_ref`` itself) see the timed reference
+        # too, not the wrapped road's static one
+        self.v_ref = np.minimum(self.v_base, road.v_cap)
 
     def __getattr__(self, name: str):
         return getattr(self._road, name)
 
     def velocity_at(self, s: np.ndarray) -> np.ndarray:
         """Reference velocity (...) [m/s] at arc length ``s``."""
-        return np.minimum(self.v_base, self._road.velocity_cap_at(s))
+        return np.interp(s, self._road.s, self.v_ref)
 
 
 def timed_road(road, timing: GoalTiming | None, ego_xy: np.ndarray, t_now: float):
