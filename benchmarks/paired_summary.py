@@ -1,9 +1,10 @@
-"""Paired outcome table of two planners in a bench results table (Markdown, for BENCHMARKS.md).
+"""Paired outcome table of two or more planners in a bench results table (Markdown, for BENCHMARKS.md).
 
-    .venv/bin/python benchmarks/paired_summary.py OUT/results.csv [--planners hybrid,frenetix]
+    .venv/bin/python benchmarks/paired_summary.py OUT/results.csv [--planners hybrid,frenetix[,...]]
 
-Only scenarios both planners ran are counted. Rates carry Wilson 95 % intervals; every paired
-comparison is an exact McNemar test on the discordant scenarios (riskplan.report.stats).
+Only scenarios every named planner ran are counted. Rates carry Wilson 95 % intervals; the first
+planner is compared with each other one by an exact McNemar test on the discordant scenarios
+(riskplan.report.stats).
 """
 
 from __future__ import annotations
@@ -27,19 +28,25 @@ def _fallback_run(row: dict) -> bool:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("table", help="results.csv written by riskplan bench")
-    ap.add_argument("--planners", default="hybrid,frenetix", help="two planner names, comma-separated")
+    ap.add_argument("--planners", default="hybrid,frenetix",
+                    help="two or more planner names, comma-separated (the first is compared with each other)")
     args = ap.parse_args()
-    a_name, b_name = args.planners.split(",")
+    names = args.planners.split(",")
+    if len(names) < 2 or len(set(names)) != len(names):
+        ap.error(f"--planners needs two or more different names, got {args.planners!r}")
     rows = list(csv.DictReader(open(args.table, newline="")))
-    by = {p: {r["scenario"]: r for r in rows if r["planner"] == p} for p in (a_name, b_name)}
-    common = sorted(set(by[a_name]) & set(by[b_name]))
+    by = {p: {r["scenario"]: r for r in rows if r["planner"] == p} for p in names}
+    common = sorted(set.intersection(*(set(by[p]) for p in names)))
     n = len(common)
-    print(f"{n} scenarios both planners ran ({a_name}: {len(by[a_name])}, {b_name}: {len(by[b_name])})\n")
+    if n == 0:
+        ap.error(f"no scenario was run by every one of {', '.join(names)}")
+    counts = ", ".join(f"{p}: {len(by[p])}" for p in names)
+    print(f"{n} scenarios every planner ran ({counts})\n")
     print("| planner | success [95 % CI] | time limit | collision [95 % CI] | at fault / not | invalid | feasible "
           "| success and feasible (CommonRoad's rule) | runs with a fallback | median long. jerk [m/s^3] |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     events = {}
-    for p in (a_name, b_name):
+    for p in names:
         d = [by[p][s] for s in common]
         suc = [r["outcome"] == "success" for r in d]
         col = [r["outcome"] == "collision" for r in d]
@@ -55,22 +62,24 @@ def main() -> None:
         print(f"| {p} | {_pct(sum(suc), n)} | {tl} | {_pct(sum(col), n)} | {sum(af)} / {sum(col) - sum(af)} | {inv} "
               f"| {sum(feas)} / {judged} | {sum(sf)} | {sum(map(_fallback_run, d))} "
               f"| {statistics.median(jerk):.2f} |")
+    a_name = names[0]
+    for b_name in names[1:]:
+        print(f"\n{a_name} against {b_name}:\n")
+        for name in events[a_name]:
+            x, y = events[a_name][name], events[b_name][name]
+            only_a = sum(i and not j for i, j in zip(x, y, strict=True))
+            only_b = sum(j and not i for i, j in zip(x, y, strict=True))
+            print(f"- {name}: {a_name} only {only_a} vs {b_name} only {only_b}, exact McNemar p = "
+                  f"{exact_mcnemar(only_a, only_b):.2g}")
+        n_a = sum(events[a_name]["collisions"])
+        n_b = sum(events[b_name]["collisions"])
+        print(f"- collision ratio {a_name} / {b_name}: {n_a / max(n_b, 1):.2f}")
     print()
-    for name in events[a_name]:
-        x, y = events[a_name][name], events[b_name][name]
-        only_a = sum(i and not j for i, j in zip(x, y, strict=True))
-        only_b = sum(j and not i for i, j in zip(x, y, strict=True))
-        print(f"- {name}: {a_name} only {only_a} vs {b_name} only {only_b}, exact McNemar p = "
-              f"{exact_mcnemar(only_a, only_b):.2g}")
     cols = [by[a_name][s] for s in common if by[a_name][s]["outcome"] == "collision"]
     print(f"- {a_name} collisions: {len(cols)}, {sum(map(_fallback_run, cols))} in runs with a fallback "
           f"({sum(_fallback_run(r) and r['at_fault'] == 'true' for r in cols)} of them at fault), "
           f"{sum('road boundary' in r['detail'] for r in cols)} road-boundary, "
           f"{sum('at step 0' in r['detail'] for r in cols)} at step 0 (before any planning)")
-    n_a = sum(events[a_name]["collisions"])
-    n_b = sum(events[b_name]["collisions"])
-    print(f"- collision ratio {a_name} / {b_name}: {n_a / max(n_b, 1):.2f}")
-
 
 if __name__ == "__main__":
     main()
