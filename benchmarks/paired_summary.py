@@ -73,7 +73,8 @@ def main() -> None:
                   f"{exact_mcnemar(only_a, only_b):.2g}")
         n_a = sum(events[a_name]["collisions"])
         n_b = sum(events[b_name]["collisions"])
-        print(f"- collision ratio {a_name} / {b_name}: {n_a / max(n_b, 1):.2f}")
+        ratio = f"{n_a / n_b:.2f}" if n_b else ("undefined (both 0)" if not n_a else f"undefined ({b_name} has none)")
+        print(f"- collision ratio {a_name} / {b_name}: {ratio}")
     print()
     cols = [by[a_name][s] for s in common if by[a_name][s]["outcome"] == "collision"]
     print(f"- {a_name} collisions: {len(cols)}, {sum(map(_fallback_run, cols))} in runs with a fallback "
