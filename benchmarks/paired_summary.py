@@ -25,16 +25,24 @@ def _fallback_run(row: dict) -> bool:
     return int(row["fallbacks"] or 0) > 0
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("table", help="results.csv written by riskplan bench")
     ap.add_argument("--planners", default="hybrid,frenetix",
                     help="two or more planner names, comma-separated (the first is compared with each other)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     names = args.planners.split(",")
     if len(names) < 2 or len(set(names)) != len(names):
         ap.error(f"--planners needs two or more different names, got {args.planners!r}")
-    rows = list(csv.DictReader(open(args.table, newline="")))
+    try:
+        with open(args.table, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError as exc:
+        ap.error(f"cannot read {args.table}: {exc.strerror}")
+    missing = {"scenario", "planner", "outcome", "detail", "at_fault", "feasible", "fallbacks", "long_jerk"}
+    missing -= set(rows[0]) if rows else set()
+    if rows and missing:
+        ap.error(f"{args.table} is not a riskplan bench table (no column {', '.join(sorted(missing))})")
     by = {p: {r["scenario"]: r for r in rows if r["planner"] == p} for p in names}
     common = sorted(set.intersection(*(set(by[p]) for p in names)))
     n = len(common)
@@ -61,7 +69,7 @@ def main() -> None:
         jerk = [float(r["long_jerk"]) for r in d if r["long_jerk"] not in ("", "nan")]
         print(f"| {p} | {_pct(sum(suc), n)} | {tl} | {_pct(sum(col), n)} | {sum(af)} / {sum(col) - sum(af)} | {inv} "
               f"| {sum(feas)} / {judged} | {sum(sf)} | {sum(map(_fallback_run, d))} "
-              f"| {statistics.median(jerk):.2f} |")
+              f"| {statistics.median(jerk) if jerk else float('nan'):.2f} |")
     a_name = names[0]
     for b_name in names[1:]:
         print(f"\n{a_name} against {b_name}:\n")
