@@ -57,7 +57,11 @@ def scenario_name(path: str | Path) -> str:
 
 def discover_scenarios(directory: str | Path, list_file: str | Path | None = None, limit: int | None = None
                        ) -> list[Path]:
-    """Scenario files of a benchmark, sorted by name.
+    """Scenario files of a benchmark: in the list's order when a list is given, else sorted by name.
+
+    A list's order is kept so that a run stopped early has done a known prefix of it (e.g.
+    ``benchmarks/lists/dev-600-shuffled.txt``, a seeded random order: any prefix is a uniform
+    random sample); ``limit`` takes the first files of that order.
 
     Parameters
     ----------
@@ -65,7 +69,7 @@ def discover_scenarios(directory: str | Path, list_file: str | Path | None = Non
     list_file : optional text file naming the files to use, one a line (``#`` comments allowed;
         names without ``.xml`` are accepted); a named file missing from ``directory`` is still a
         job (it becomes a row with outcome invalid and the reason)
-    limit : keep the first ``limit`` files
+    limit : keep the first ``limit`` files (of the list's order, or by name)
 
     Raises
     ------
@@ -85,8 +89,7 @@ def discover_scenarios(directory: str | Path, list_file: str | Path | None = Non
                 names.append(line if line.endswith(".xml") else line + ".xml")
         files = [directory / n for n in dict.fromkeys(names)]
     else:
-        files = sorted(directory.glob("*.xml"))
-    files = sorted(files, key=lambda p: p.name)
+        files = sorted(directory.glob("*.xml"), key=lambda p: p.name)
     if limit is not None:
         files = files[: max(limit, 0)]
     if not files:

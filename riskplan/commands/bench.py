@@ -14,7 +14,8 @@ def add_parser(sub) -> None:
         description="Run every (scenario, planner) job in closed loop and append one row per job to "
                     "DIR/results.csv. Re-running the same command skips the finished jobs.")
     p.add_argument("--scenarios", required=True, metavar="DIR", help="folder of CommonRoad XML files")
-    p.add_argument("--list", dest="list_file", metavar="FILE", help="use only the files named in FILE (one a line)")
+    p.add_argument("--list", dest="list_file", metavar="FILE",
+                   help="use only the files named in FILE (one a line), in its order")
     p.add_argument("--planners", required=True, help="comma-separated planner names, e.g. hybrid,frenetix")
     p.add_argument("--predictor", default="ground-truth", help="obstacle predictor (default: ground-truth)")
     where = p.add_mutually_exclusive_group()

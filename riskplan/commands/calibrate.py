@@ -14,7 +14,8 @@ def add_parser(sub) -> None:
                     "mean position error, and a reliability diagram of probe collision probabilities; writes "
                     "OUT/calibration.md and PNG figures.")
     p.add_argument("--scenarios", required=True, metavar="DIR", help="folder of CommonRoad XML files")
-    p.add_argument("--list", dest="list_file", metavar="FILE", help="use only the files named in FILE (one a line)")
+    p.add_argument("--list", dest="list_file", metavar="FILE",
+                   help="use only the files named in FILE (one a line), in its order")
     p.add_argument("--predictor", required=True,
                    help="comma-separated predictor names, e.g. ground-truth-growing,constant-velocity,wale-net")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")

@@ -16,7 +16,8 @@ def add_parser(sub) -> None:
                     "computed on one machine and copied to another.",
         epilog="example: riskplan predict --scenarios dev/ --list benchmarks/lists/dev-600.txt --workers 2")
     p.add_argument("--scenarios", required=True, metavar="DIR", help="folder of CommonRoad XML files")
-    p.add_argument("--list", dest="list_file", metavar="FILE", help="use only the files named in FILE (one a line)")
+    p.add_argument("--list", dest="list_file", metavar="FILE",
+                   help="use only the files named in FILE (one a line), in its order")
     p.add_argument("--limit", type=int, default=None, metavar="N", help="use only the first N scenario files")
     p.add_argument("--predictor", default="wale-net", help="predictor with a cache (default: wale-net)")
     p.add_argument("--cache", dest="cache_dir", metavar="DIR", default=None,

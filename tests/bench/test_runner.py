@@ -261,3 +261,17 @@ def test_sigterm_stops_the_workers_and_the_run_resumes(tmp_path, scen_dir):
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600)
     keys = [(r["scenario"], r["planner"]) for r in _rows(out)]
     assert len(keys) == len(set(keys)) == 4
+
+
+def test_a_list_keeps_its_order_and_limit_takes_its_first_files(tmp_path):
+    from riskplan.bench import discover_scenarios
+
+    folder = tmp_path / "scen"
+    folder.mkdir()
+    for name in ("A.xml", "B.xml", "C.xml"):
+        (folder / name).write_text("<commonRoad/>")
+    lst = tmp_path / "list.txt"
+    lst.write_text("C\n# comment\nA.xml\nC\nB\n")
+    assert [p.name for p in discover_scenarios(folder, lst)] == ["C.xml", "A.xml", "B.xml"]
+    assert [p.name for p in discover_scenarios(folder, lst, limit=2)] == ["C.xml", "A.xml"]
+    assert [p.name for p in discover_scenarios(folder)] == ["A.xml", "B.xml", "C.xml"]
