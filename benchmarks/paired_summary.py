@@ -2,7 +2,9 @@
 
     .venv/bin/python benchmarks/paired_summary.py OUT/results.csv [--planners hybrid,frenetix[,...]]
 
-Only scenarios every named planner ran are counted. Rates carry Wilson 95 % intervals; the first
+Only scenarios every named planner ran are counted; with ``--prefix-of LIST`` only those of the
+longest prefix of LIST that every planner ran (a run of a shuffled list stopped early: a uniform
+random sample, whatever else the table holds). Rates carry Wilson 95 % intervals; the first
 planner is compared with each other one by an exact McNemar test on the discordant scenarios
 (riskplan.report.stats).
 """
@@ -30,6 +32,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("table", help="results.csv written by riskplan bench")
     ap.add_argument("--planners", default="hybrid,frenetix",
                     help="two or more planner names, comma-separated (the first is compared with each other)")
+    ap.add_argument("--prefix-of", metavar="LIST",
+                    help="count only the longest prefix of this scenario list that every planner ran")
     args = ap.parse_args(argv)
     names = args.planners.split(",")
     if len(names) < 2 or len(set(names)) != len(names):
@@ -45,6 +49,18 @@ def main(argv: list[str] | None = None) -> None:
         ap.error(f"{args.table} is not a riskplan bench table (no column {', '.join(sorted(missing))})")
     by = {p: {r["scenario"]: r for r in rows if r["planner"] == p} for p in names}
     common = sorted(set.intersection(*(set(by[p]) for p in names)))
+    if args.prefix_of:
+        try:
+            with open(args.prefix_of) as fh:
+                order = [ln.split("#", 1)[0].strip().removesuffix(".xml") for ln in fh]
+        except OSError as exc:
+            ap.error(f"cannot read {args.prefix_of}: {exc.strerror}")
+        order = [s for s in dict.fromkeys(order) if s]
+        done = set(common)
+        k = next((i for i, s in enumerate(order) if s not in done), len(order))
+        print(f"the first {k} of the {len(order)} scenarios of {args.prefix_of} "
+              f"({len(done) - len(done & set(order[:k]))} other scenarios in the table left out)\n")
+        common = sorted(order[:k])
     n = len(common)
     if n == 0:
         ap.error(f"no scenario was run by every one of {', '.join(names)}")

@@ -62,3 +62,16 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, content, message):
         ps.main([str(path), "--planners", "a,b"])
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_prefix_of_a_list_counts_only_its_completed_prefix(tmp_path, capsys):
+    rows = [_row(s, p, "success") for s in ("S3", "S1", "S2", "S9") for p in ("a", "b")]
+    rows.append(_row("S4", "a", "collision", "true"))  # S4: b has not run it
+    rows.append(_row("S5", "a", "collision", "true"))
+    rows.append(_row("S5", "b", "collision", "true"))
+    _write(tmp_path / "r.csv", rows)
+    (tmp_path / "order.txt").write_text("S3\nS1.xml\nS2\nS4\nS5\n")
+    ps.main([str(tmp_path / "r.csv"), "--planners", "a,b", "--prefix-of", str(tmp_path / "order.txt")])
+    out = capsys.readouterr().out
+    assert "the first 3 of the 5 scenarios" in out and "(2 other scenarios in the table left out)" in out
+    assert "| a | 3 (100.0 %" in out
