@@ -275,6 +275,9 @@ def test_cache_lock(tmp_path):
     # once the file exists, a waiting process gets None (and loads it)
     target.write_bytes(b"x")
     assert _acquire(target, 5.0) is None
+    # ... also when the holder has already released its lock: the file is there, nothing to compute
+    target.with_suffix(".lock").unlink()
+    assert _acquire(target, 5.0) is None and not target.with_suffix(".lock").exists()
 
 
 def test_predict_command_fills_the_cache_the_bench_reads(tmp_path, capsys):

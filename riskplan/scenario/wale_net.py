@@ -620,7 +620,8 @@ def _alive(pid: int) -> bool:
 
 def _acquire(path: Path, wait_s: float) -> Path | None:
     """Lock ``path`` for computing (``path.lock`` holding the pid); None once another process has made
-    ``path`` or after ``wait_s`` (then this process computes too, without the lock)."""
+    ``path`` (also when it appears just as its lock is released: a waiter never computes a finished
+    file again) or after ``wait_s`` (then this process computes too, without the lock)."""
     lock = path.with_suffix(".lock")
     deadline = time.monotonic() + wait_s
     while True:
@@ -628,6 +629,9 @@ def _acquire(path: Path, wait_s: float) -> Path | None:
             fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
             os.write(fd, str(os.getpid()).encode())
             os.close(fd)
+            if path.is_file():  # the holder we waited for finished between our check and this lock
+                lock.unlink(missing_ok=True)
+                return None
             return lock
         except FileExistsError:
             pass
