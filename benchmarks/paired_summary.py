@@ -15,6 +15,7 @@ import argparse
 import csv
 import statistics
 
+from riskplan.bench.jobs import read_scenario_list
 from riskplan.report.stats import exact_mcnemar, wilson_interval
 
 
@@ -51,11 +52,9 @@ def main(argv: list[str] | None = None) -> None:
     common = sorted(set.intersection(*(set(by[p]) for p in names)))
     if args.prefix_of:
         try:
-            with open(args.prefix_of) as fh:
-                order = [ln.split("#", 1)[0].strip().removesuffix(".xml") for ln in fh]
+            order = read_scenario_list(args.prefix_of)
         except OSError as exc:
             ap.error(f"cannot read {args.prefix_of}: {exc.strerror}")
-        order = [s for s in dict.fromkeys(order) if s]
         done = set(common)
         k = next((i for i, s in enumerate(order) if s not in done), len(order))
         print(f"the first {k} of the {len(order)} scenarios of {args.prefix_of} "

@@ -15,17 +15,17 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from riskplan.scenario.wale_net import default_cache_dir
+
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    default = os.environ.get("RISKPLAN_PREDICTION_CACHE", str(Path.home() / ".cache/riskplan/predictions"))
-    ap.add_argument("cache", nargs="?", default=default, help="prediction cache folder")
+    ap.add_argument("cache", nargs="?", default=default_cache_dir(), help="prediction cache folder")
     args = ap.parse_args(argv)
     files = sorted(Path(args.cache).glob("*.npz"))
     if not files:

@@ -55,6 +55,13 @@ def scenario_name(path: str | Path) -> str:
     return name[:-4] if name.endswith(".xml") else name
 
 
+def read_scenario_list(list_file: str | Path) -> list[str]:
+    """Scenario names of a list file (one a line, ``#`` comments, ``.xml`` optional), in its order,
+    each once. Raises OSError when the file cannot be read."""
+    names = (line.split("#", 1)[0].strip().removesuffix(".xml") for line in Path(list_file).read_text().splitlines())
+    return [n for n in dict.fromkeys(names) if n]
+
+
 def discover_scenarios(directory: str | Path, list_file: str | Path | None = None, limit: int | None = None
                        ) -> list[Path]:
     """Scenario files of a benchmark: in the list's order when a list is given, else sorted by name.
@@ -82,12 +89,7 @@ def discover_scenarios(directory: str | Path, list_file: str | Path | None = Non
         list_path = Path(list_file)
         if not list_path.is_file():
             raise ValueError(f"scenario list {list_path} does not exist")
-        names = []
-        for line in list_path.read_text().splitlines():
-            line = line.split("#", 1)[0].strip()
-            if line:
-                names.append(line if line.endswith(".xml") else line + ".xml")
-        files = [directory / n for n in dict.fromkeys(names)]
+        files = [directory / f"{n}.xml" for n in read_scenario_list(list_path)]
     else:
         files = sorted(directory.glob("*.xml"), key=lambda p: p.name)
     if limit is not None:
