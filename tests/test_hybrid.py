@@ -274,6 +274,52 @@ def test_every_candidate_above_the_threshold_gives_the_degraded_mode_or_the_fall
     assert check_limits(res.trajectory.states, res.trajectory.controls).ok
 
 
+def test_discounted_degraded_ranking_returns_the_lowest_discounted_probability(tmp_path, model):
+    """degraded_rank="discounted": the candidates, the refined ones and the fallback options compete
+    on max_k P_k exp(-t_k / tau); what is returned has a discounted probability (closed form, step
+    by step) at most the fallback family's lowest + the switch margin, and the status says how it
+    was ranked."""
+    from riskplan.planning.fallback import fallback_family
+    from riskplan.risk import collision_probability
+    from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
+
+    sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
+                                             + np.outer(np.arange(120), [1.0, 0, 0, 0])])
+    pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
+    obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
+    tau = 0.7
+    cfg = HybridConfig(sampling=SamplingConfig(p_coll_max=1e-6, min_goals=0), degraded_rank="discounted",
+                       degraded_tau=tau)
+    res = HybridPlanner(cfg, model=model).plan(obs)
+    assert res.counts["degraded"] == 1 and "discounted" in res.status
+
+    def discounted(states):
+        p = BMW_320I
+        best = 0.0
+        for k in range(1, states.shape[0]):
+            c = states[k, :2] + p.rear_axle_to_center * np.array([np.cos(states[k, 4]), np.sin(states[k, 4])])
+            val = collision_probability(c, states[k, 4], 0.01 * np.eye(2), np.array(p.size), pred.xy[0, k],
+                                        pred.heading[0, k], pred.cov[0, k], pred.size[0])
+            best = max(best, float(val) * np.exp(-k * sc.dt / tau))
+        return best
+
+    chosen = discounted(res.trajectory.states)
+    family = [discounted(t.states) for _, t in fallback_family(obs.ego, sc.road, sc.dt, 30)]
+    assert chosen <= min(family) + cfg.fallback.switch_margin + 1e-4
+    assert check_limits(res.trajectory.states, res.trajectory.controls).ok
+
+
+def test_discounted_probability_is_the_weighted_maximum(model):
+    """_discounted against a hand computation: the maximum of P_k exp(-k dt / tau) over the steps."""
+    planner = HybridPlanner(HybridConfig(degraded_tau=0.5), model=model)
+    p_steps = np.array([[0.1, 0.5, 0.9], [0.0, 0.0, 0.0], [0.3, 0.3, 0.3]])
+    got = planner._discounted(p_steps, 0.2)
+    w = np.exp(-np.array([0.2, 0.4, 0.6]) / 0.5)
+    assert np.allclose(got, [max(0.1 * w[0], 0.5 * w[1], 0.9 * w[2]), 0.0, 0.3 * w[0]])
+    with pytest.raises(ValueError):
+        HybridConfig(degraded_rank="lowest")
+
+
 @pytest.mark.parametrize("refine", [True, False])
 def test_fallback_primitives_are_what_the_vehicle_model_drives(tmp_path, model, refine):
     """hybrid: a primitive fallback option is the vehicle model driven by the primitive's controls

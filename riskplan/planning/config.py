@@ -140,6 +140,13 @@ class HybridConfig:
     reuse_previous : the last returned plan, shifted to the present (and extended by holding speed
         and steering), is one more candidate each cycle, checked and ranked like the others (ours:
         consistency between cycles; the paper's cycle starts afresh)
+    degraded_rank : how the degraded mode (no candidate below P_coll,max) ranks its candidates, the
+        refined ones and the fallback options: "cost" (the paper's cost, whose collision term then
+        dominates; the fallback competes on the exact P_c,zeta) or "discounted" (ours: by the
+        discounted collision probability max_k P_k exp(-t_k / degraded_tau), the cost breaking ties:
+        the planner replans every cycle, so risk far ahead is met again with sharper predictions,
+        while risk in the next second is committed)
+    degraded_tau : time constant [s] of the "discounted" ranking
     """
 
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
@@ -160,11 +167,15 @@ class HybridConfig:
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
     max_combined_excess: float = 1.25
     reuse_previous: bool = True
+    degraded_rank: str = "cost"
+    degraded_tau: float = 1.0
 
     def __post_init__(self) -> None:
         from riskplan.planning.risk_eval import RISK_METHODS
 
         if self.risk_method not in RISK_METHODS:
             raise ValueError(f"HybridConfig.risk_method must be one of {', '.join(RISK_METHODS)}")
+        if self.degraded_rank not in ("cost", "discounted") or not self.degraded_tau > 0:
+            raise ValueError("HybridConfig needs degraded_rank 'cost' or 'discounted' and degraded_tau > 0")
         if self.road_rescue < 0 or self.refine_attempts < 1:
             raise ValueError("HybridConfig needs road_rescue >= 0 and refine_attempts >= 1")

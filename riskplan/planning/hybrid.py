@@ -97,38 +97,59 @@ class HybridPlanner:
     def _fallback(self, obs: Observation, road, reason: str, timings: dict, counts: dict, t0: float,
                   states: np.ndarray | None = None, p_traj: np.ndarray | None = None,
                   total: np.ndarray | None = None, selected: Trajectory | None = None,
-                  selected_status: str = "", feas: np.ndarray | None = None) -> PlanResult:
+                  selected_status: str = "", feas: np.ndarray | None = None,
+                  rank: np.ndarray | None = None) -> PlanResult:
         """The risk-checked fallback: the family of braking manoeuvres plus the lowest-risk
         primitives (those within the vehicle limits where the planner refines), chosen by the exact
         collision probability among those clear of the road boundary.
 
         ``selected`` (degraded mode: no candidate below P_coll,max) is the planner's own choice;
         it is kept (not a fallback) unless a fallback option is safer by more than
-        ``fallback.switch_margin``."""
+        ``fallback.switch_margin``. ``rank`` (C,): the degraded mode's "discounted" measure of the
+        candidates; where given, the options compete on that measure instead of P_c,zeta."""
         cfg, p = self.config, self.params
         tf = time.perf_counter()
-        extra = self._fallback_primitives(states, p_traj, total, feas, obs.dt)
+        extra = self._fallback_primitives(states, p_traj if rank is None else rank, total, feas, obs.dt)
         pred = obs.predictions
 
         def risk(x):  # the planner's own risk model (an ablation variant's approximation there too)
-            return trajectory_risk(x, pred, cfg.sampling.ego_sigma, p, cfg.risk_method)[0]
+            p_x, p_x_steps = trajectory_risk(x, pred, cfg.sampling.ego_sigma, p, cfg.risk_method)
+            return p_x if rank is None else self._discounted(p_x_steps, obs.dt)
 
         first = ("selected", selected) if selected is not None else None
         choice = risk_checked_fallback(np.asarray(obs.ego, float), road, obs.dt, cfg.sampling.n_steps, risk,
                                        lambda x: self._fallback_contact(x, road), extra, cfg.fallback, p,
                                        first=first, first_margin=cfg.fallback.switch_margin)
+        if rank is not None:
+            reason += f" (options ranked by the collision probability discounted over {cfg.degraded_tau:g} s)"
         counts["fallback_options"] = choice.n_options
         counts["fallback_touching"] = choice.n_touching
         timings["fallback"] = time.perf_counter() - tf
         timings["total"] = time.perf_counter() - t0
         if selected is not None and choice.name == "selected":
             counts["fallback_primitive"] = 0
-            return PlanResult(selected, f"degraded: {reason}; {selected_status} (P = {choice.p_coll:.2e}, "
+            sym = "P" if rank is None else "discounted P"
+            return PlanResult(selected, f"degraded: {reason}; {selected_status} ({sym} = {choice.p_coll:.2e}, "
                               f"no fallback option safer by more than {cfg.fallback.switch_margin:g})", False,
                               timings, counts)
         counts["fallback_primitive"] = int(choice.name.startswith("primitive"))
         return PlanResult(choice.trajectory, f"fallback: {reason}; risk-checked: {choice.reason}", True,
                           timings, counts)
+
+    def _discounted(self, p_steps: np.ndarray, dt: float) -> np.ndarray:
+        """The discounted collision probability max_k P_k exp(-k dt / degraded_tau).
+
+        Parameters
+        ----------
+        p_steps : (C, N) collision probability per step 1..N (max over obstacles)
+        dt : step [s]
+
+        Returns
+        -------
+        (C,) in [0, 1]
+        """
+        t = dt * np.arange(1, p_steps.shape[1] + 1)
+        return (p_steps * np.exp(-t / self.config.degraded_tau)).max(axis=1)
 
     def _fallback_primitives(self, states: np.ndarray | None, p_traj: np.ndarray | None, total: np.ndarray | None,
                              feas: np.ndarray | None, dt: float) -> list[tuple[str, Trajectory]]:
@@ -254,7 +275,7 @@ class HybridPlanner:
         if prev is not None:  # the last plan, shifted: one more candidate, checked like the others
             states = np.concatenate([states, prev[None]], axis=0)
         counts["candidates"] = int(states.shape[0])
-        p_traj, _ = trajectory_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)
+        p_traj, p_steps = trajectory_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)
         self.last_candidates = (states, p_traj)  # for rendering: (M, N + 1, 5) states, (M,) probabilities
         t4 = time.perf_counter()
         timings["risk"] = t4 - t3
@@ -281,6 +302,9 @@ class HybridPlanner:
             degraded = f"all {len(states)} candidates above P_coll,max = {sc.p_coll_max:g} (lowest {p_traj.min():.2e})"
             ok = feas.copy()
         counts["degraded"] = int(bool(degraded))
+        # what ranks the candidates: the cost (paper); in degraded mode with degraded_rank
+        # "discounted" the discounted collision probability first, the cost breaking ties
+        rank = self._discounted(p_steps, obs.dt) if degraded and cfg.degraded_rank == "discounted" else None
         # the lateral road bounds, relative to where the ego is: a candidate is off the road when
         # it leaves them by more than the ego's footprint already does now (a car starting close
         # to the edge of a narrow lane must not make every candidate "off the road")
@@ -302,7 +326,10 @@ class HybridPlanner:
         t5 = time.perf_counter()
         timings["cost"] = t5 - t4
         acceptable = np.flatnonzero(ok)
-        order = acceptable[np.argsort(terms["total"][acceptable], kind="stable")]
+        if rank is None:
+            order = acceptable[np.argsort(terms["total"][acceptable], kind="stable")]
+        else:
+            order = acceptable[np.lexsort((terms["total"][acceptable], rank[acceptable]))]
         # candidates in cost order whose primitive keeps clear of the map's road boundary (at most
         # boundary_checks of them are checked); if none does, those whose first contact is latest,
         # if it is at least boundary_min_contact steps ahead (replanning goes on before it); else
@@ -328,14 +355,15 @@ class HybridPlanner:
             pre = degraded + "; " if degraded else ""
             return self._fallback(obs, road, f"{pre}the {len(touching)} cheapest candidates touch the road boundary "
                                   f"within {cfg.boundary_min_contact} steps", timings, counts, t0, states, p_traj,
-                                  terms["total"], feas=feas)
+                                  terms["total"], feas=feas, rank=rank)
         late = "" if min_contact < 0 else ", touches the road boundary late: replanning before it"
         if not cfg.use_refinement:
             best = states[cands[0]]
             traj = Trajectory(best, controls_from_states(best, obs.dt), obs.dt)
             if degraded:
                 return self._fallback(obs, road, degraded, timings, counts, t0, states, p_traj, terms["total"],
-                                      selected=traj, selected_status=f"primitive #{int(cands[0])}{late}", feas=feas)
+                                      selected=traj, selected_status=f"primitive #{int(cands[0])}{late}", feas=feas,
+                                      rank=rank)
             timings["total"] = time.perf_counter() - t0
             return PlanResult(traj, f"ok (P = {p_traj[cands[0]]:.2e}{late})", False, timings, counts)
         failures = 0
@@ -362,10 +390,12 @@ class HybridPlanner:
                 continue
             # what is executed is the refined trajectory: its own collision probability decides
             # (the MPC may move away from a primitive that breaks the vehicle limits)
-            p_ref = float(trajectory_risk(res.states[None], obs.predictions, sc.ego_sigma, p, cfg.risk_method)[0][0])
+            p_ref, p_ref_steps = trajectory_risk(res.states[None], obs.predictions, sc.ego_sigma, p, cfg.risk_method)
+            p_ref = float(p_ref[0])
             if degraded:
-                if best is None or p_ref < best[0]:
-                    best = (p_ref, idx, res)
+                m_ref = p_ref if rank is None else float(self._discounted(p_ref_steps, obs.dt)[0])
+                if best is None or m_ref < best[0]:
+                    best = (m_ref, idx, res)
                 continue
             if cfg.use_threshold and p_ref > sc.p_coll_max:
                 failures += 1
@@ -384,10 +414,10 @@ class HybridPlanner:
             traj = Trajectory(res.states, res.controls, obs.dt)
             return self._fallback(obs, road, degraded, timings, counts, t0, states, p_traj, terms["total"],
                                   selected=traj, selected_status=f"refined #{int(idx)}, {res.status}{late}",
-                                  feas=feas)
+                                  feas=feas, rank=rank)
         pre = degraded + "; " if degraded else ""
         return self._fallback(obs, road, f"{pre}refinement failed for {failures} candidates ({status})", timings,
-                              counts, t0, states, p_traj, terms["total"], feas=feas)
+                              counts, t0, states, p_traj, terms["total"], feas=feas, rank=rank)
 
     def _previous_plan(self, obs: Observation, n1: int) -> np.ndarray | None:
         """The last returned plan shifted to ``obs``'s time step and extended to ``n1`` states by
