@@ -251,7 +251,7 @@ def test_every_candidate_above_the_threshold_gives_the_degraded_mode_or_the_fall
                                              + np.outer(np.arange(120), [1.0, 0, 0, 0])])
     pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
     obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
-    cfg = HybridConfig(sampling=SamplingConfig(p_coll_max=1e-6, min_goals=0))
+    cfg = HybridConfig(sampling=SamplingConfig(p_coll_max=1e-6, min_goals=0), degraded_rank="cost")
     res = HybridPlanner(cfg, model=model).plan(obs)
     assert "above P_coll,max" in res.status and res.counts["degraded"] == 1
     assert res.status.startswith("degraded") != res.fallback

@@ -142,11 +142,13 @@ class HybridConfig:
         consistency between cycles; the paper's cycle starts afresh)
     degraded_rank : how the degraded mode (no candidate below P_coll,max) ranks its candidates, the
         refined ones and the fallback options: "cost" (the paper's cost, whose collision term then
-        dominates; the fallback competes on the exact P_c,zeta) or "discounted" (ours: by the
-        discounted collision probability max_k P_k exp(-t_k / degraded_tau), the cost breaking ties:
-        the planner replans every cycle, so risk far ahead is met again with sharper predictions,
-        while risk in the next second is committed)
-    degraded_tau : time constant [s] of the "discounted" ranking
+        dominates; the fallback competes on the exact P_c,zeta) or "discounted" (ours, the default:
+        by the discounted collision probability max_k P_k exp(-t_k / degraded_tau), the cost breaking
+        ties: the planner replans every cycle, so risk far ahead is met again with sharper
+        predictions, while risk in the next second is committed; under WaleNet on 198 dev-600
+        scenarios 9 fewer at-fault collisions than "cost", BENCHMARKS.md "2026-12-22")
+    degraded_tau : time constant [s] of the "discounted" ranking (ours: 1 s, chosen before any
+        run and not tuned)
     """
 
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
@@ -167,7 +169,7 @@ class HybridConfig:
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
     max_combined_excess: float = 1.25
     reuse_previous: bool = True
-    degraded_rank: str = "cost"
+    degraded_rank: str = "discounted"
     degraded_tau: float = 1.0
 
     def __post_init__(self) -> None:
