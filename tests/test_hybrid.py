@@ -309,6 +309,35 @@ def test_discounted_degraded_ranking_returns_the_lowest_discounted_probability(t
     assert check_limits(res.trajectory.states, res.trajectory.controls).ok
 
 
+def test_threshold_on_the_discounted_probability_bounds_what_is_returned(tmp_path, model):
+    """threshold_on="discounted": P_coll,max bounds the goal's probability times exp(-T / tau) and
+    the trajectory's discounted probability; with a wide covariance it rejects fewer goals than the
+    paper's threshold, and the returned plan's discounted probability (closed form, step by step)
+    is below P_coll,max."""
+    from riskplan.risk import collision_probability
+    from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
+
+    sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
+                                             + np.outer(np.arange(120), [1.0, 0, 0, 0])])
+    pred = GroundTruthPredictor(CovarianceModel(variance=100.0)).predict(sc.obstacles, 0, 30, sc.dt)
+    obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
+    paper = HybridPlanner(HybridConfig(), model=model).plan(obs)
+    cfg = HybridConfig(threshold_on="discounted")
+    res = HybridPlanner(cfg, model=model).plan(obs)
+    assert res.status.startswith("ok") and res.counts["degraded"] == 0
+    assert res.counts["rejected_risk"] < paper.counts["rejected_risk"]
+    d = 0.0
+    for k in range(1, res.trajectory.states.shape[0]):
+        x = res.trajectory.states[k]
+        c = x[:2] + BMW_320I.rear_axle_to_center * np.array([np.cos(x[4]), np.sin(x[4])])
+        val = collision_probability(c, x[4], 0.01 * np.eye(2), np.array(BMW_320I.size), pred.xy[0, k],
+                                    pred.heading[0, k], pred.cov[0, k], pred.size[0])
+        d = max(d, float(val) * np.exp(-k * sc.dt / cfg.degraded_tau))
+    assert d <= cfg.sampling.p_coll_max + 1e-9
+    with pytest.raises(ValueError):
+        HybridConfig(threshold_on="mean")
+
+
 def test_discounted_probability_is_the_weighted_maximum(model):
     """_discounted against a hand computation: the maximum of P_k exp(-k dt / tau) over the steps."""
     planner = HybridPlanner(HybridConfig(degraded_tau=0.5), model=model)

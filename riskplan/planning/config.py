@@ -147,6 +147,9 @@ class HybridConfig:
         ties: the planner replans every cycle, so risk far ahead is met again with sharper
         predictions, while risk in the next second is committed; under WaleNet on 198 dev-600
         scenarios 9 fewer at-fault collisions than "cost", BENCHMARKS.md "2026-12-22")
+    threshold_on : what P_coll,max bounds: "probability" (the paper: the goal's collision probability
+        and the trajectory's P_c,zeta) or "discounted" (ours, experimental: the goal's probability
+        times exp(-T / degraded_tau) and the trajectory's discounted probability)
     degraded_tau : time constant [s] of the "discounted" ranking (ours: 1 s, chosen before any
         run and not tuned)
     """
@@ -171,12 +174,15 @@ class HybridConfig:
     reuse_previous: bool = True
     degraded_rank: str = "discounted"
     degraded_tau: float = 1.0
+    threshold_on: str = "probability"
 
     def __post_init__(self) -> None:
         from riskplan.planning.risk_eval import RISK_METHODS
 
         if self.risk_method not in RISK_METHODS:
             raise ValueError(f"HybridConfig.risk_method must be one of {', '.join(RISK_METHODS)}")
+        if self.threshold_on not in ("probability", "discounted"):
+            raise ValueError("HybridConfig.threshold_on must be 'probability' or 'discounted'")
         if self.degraded_rank not in ("cost", "discounted") or not self.degraded_tau > 0:
             raise ValueError("HybridConfig needs degraded_rank 'cost' or 'discounted' and degraded_tau > 0")
         if self.road_rescue < 0 or self.refine_attempts < 1:

@@ -201,6 +201,8 @@ class HybridPlanner:
                 goals = goals.subset(np.flatnonzero(on))
             tr = time.perf_counter()
             p_goal = pose_risk(goals.xy, goals.theta, pred, sc.n_steps, sc.ego_sigma, p, cfg.risk_method)
+            if cfg.threshold_on == "discounted":  # the goal is reached at the horizon's end
+                p_goal = p_goal * np.exp(-sc.horizon / cfg.degraded_tau)
             t_risk += time.perf_counter() - tr
             n_ok = int((p_goal <= sc.p_coll_max).sum()) if cfg.use_threshold else len(goals)
             # no goal below the threshold: a finer grid would not give many (keep_lowest applies)
@@ -291,15 +293,18 @@ class HybridPlanner:
         # the risk threshold on the trajectory collision probability (paper: candidates are ranked
         # "using a multi-objective cost and a risk threshold"), then the lateral road bounds
         ok = feas.copy()
+        p_thr = self._discounted(p_steps, obs.dt) if cfg.threshold_on == "discounted" else p_traj
         if cfg.use_threshold:
-            ok &= p_traj <= sc.p_coll_max
+            ok &= p_thr <= sc.p_coll_max
         counts["rejected_traj_risk"] = int((feas & ~ok).sum())
         # degraded mode: no candidate below the threshold. Every candidate is ranked by the cost,
         # whose collision term (w_coll (100 P)^2) then dominates, and the selected trajectory
         # competes with the fallback family (see _fallback); not an immediate braking manoeuvre
         degraded = ""
         if not ok.any():
-            degraded = f"all {len(states)} candidates above P_coll,max = {sc.p_coll_max:g} (lowest {p_traj.min():.2e})"
+            what = "" if cfg.threshold_on == "probability" else " (discounted)"
+            degraded = (f"all {int(feas.sum())} candidates within the limits above P_coll,max = "
+                        f"{sc.p_coll_max:g}{what} (lowest {p_thr[feas].min():.2e})")
             ok = feas.copy()
         counts["degraded"] = int(bool(degraded))
         # what ranks the candidates: the cost (paper); in degraded mode with degraded_rank
@@ -397,6 +402,8 @@ class HybridPlanner:
                 if best is None or m_ref < best[0]:
                     best = (m_ref, idx, res)
                 continue
+            if cfg.threshold_on == "discounted":
+                p_ref = float(self._discounted(p_ref_steps, obs.dt)[0])
             if cfg.use_threshold and p_ref > sc.p_coll_max:
                 failures += 1
                 counts["rejected_refined_risk"] = counts.get("rejected_refined_risk", 0) + 1
