@@ -413,7 +413,8 @@ class HybridPlanner:
             timings["total"] = time.perf_counter() - t0
             counts["rejected_refinement"] = failures
             traj = Trajectory(res.states, res.controls, obs.dt)
-            return PlanResult(traj, f"ok (P = {p_ref:.2e}, {res.status}{late})", False, timings, counts)
+            sym = "P" if cfg.threshold_on == "probability" else "discounted P"
+            return PlanResult(traj, f"ok ({sym} = {p_ref:.2e}, {res.status}{late})", False, timings, counts)
         timings["refinement"] = time.perf_counter() - t6
         counts["rejected_refinement"] = failures
         if best is not None:
