@@ -125,8 +125,8 @@ class HybridConfig:
         interval (same caps; :mod:`riskplan.planning.timing`; beyond the paper, whose reference
         velocity comes from the global planner once)
     risk_method : collision-probability model of the goal and trajectory risk ("exact", or the
-        approximations "mahalanobis" and "gl21" of the ablation); the fallback is always chosen
-        by the exact probability
+        approximations "mahalanobis" and "gl21" of the ablation), used everywhere the planner
+        scores risk, the fallback options included
     use_threshold : apply P_coll,max (goal states and trajectories); False is the
         ``hybrid-no-threshold`` ablation (the risk then enters only through the cost)
     road_rescue : when every candidate leaves the lateral road bounds, those within this [m] of
