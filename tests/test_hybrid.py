@@ -238,19 +238,45 @@ def test_trajectories_touching_the_road_boundary_are_not_returned(tmp_path, mode
     assert res.counts["rejected_boundary"] == 0
 
 
+def _obstacle_beside_ego(tmp_path, variance: float):
+    """The scene with one vehicle 30 m ahead in the next lane at 10 m/s, its ground-truth future
+    with a constant ``variance`` [m^2]: (scene, predictions, observation at step 0)."""
+    from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
+
+    sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
+                                             + np.outer(np.arange(120), [1.0, 0, 0, 0])])
+    pred = GroundTruthPredictor(CovarianceModel(variance=variance)).predict(sc.obstacles, 0, 30, sc.dt)
+    return sc, pred, Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
+
+
+def _closed_form_steps(states: np.ndarray, pred) -> np.ndarray:
+    """Collision probability of ``states`` (N + 1, 5) with obstacle 0 at each step 1..N, one plain
+    closed-form call per step (the oracle of the planner's batched risk): (N,)."""
+    from riskplan.risk import collision_probability
+
+    p = BMW_320I
+    out = []
+    for k in range(1, states.shape[0]):
+        c = states[k, :2] + p.rear_axle_to_center * np.array([np.cos(states[k, 4]), np.sin(states[k, 4])])
+        out.append(float(collision_probability(c, states[k, 4], 0.01 * np.eye(2), np.array(p.size), pred.xy[0, k],
+                                               pred.heading[0, k], pred.cov[0, k], pred.size[0])))
+    return np.array(out)
+
+
+def _closed_form_discounted(states: np.ndarray, pred, dt: float, tau: float) -> float:
+    """max_k P_k exp(-k dt / tau) of ``states`` by :func:`_closed_form_steps`."""
+    steps = _closed_form_steps(states, pred)
+    return float((steps * np.exp(-dt * np.arange(1, len(steps) + 1) / tau)).max())
+
+
 def test_every_candidate_above_the_threshold_gives_the_degraded_mode_or_the_fallback(tmp_path, model):
     """A huge uncertainty beside the ego and a tiny threshold make every candidate risky: the
     planner ranks them all by the cost (degraded mode) and keeps its selection unless a fallback
     manoeuvre is safer by more than ``switch_margin``; whichever it returns has a probability
     (checked step by step with the plain closed form) at most the family's lowest + the margin."""
     from riskplan.planning.fallback import fallback_family
-    from riskplan.risk import collision_probability
-    from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
 
-    sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
-                                             + np.outer(np.arange(120), [1.0, 0, 0, 0])])
-    pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
-    obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
+    sc, pred, obs = _obstacle_beside_ego(tmp_path, 4000.0)
     cfg = HybridConfig(sampling=SamplingConfig(p_coll_max=1e-6, min_goals=0), degraded_rank="cost")
     res = HybridPlanner(cfg, model=model).plan(obs)
     assert "above P_coll,max" in res.status and res.counts["degraded"] == 1
@@ -259,14 +285,7 @@ def test_every_candidate_above_the_threshold_gives_the_degraded_mode_or_the_fall
     assert res.counts["fallback_options"] >= 12
 
     def p_of(states):
-        p = BMW_320I
-        best = 0.0
-        for k in range(1, states.shape[0]):
-            c = states[k, :2] + p.rear_axle_to_center * np.array([np.cos(states[k, 4]), np.sin(states[k, 4])])
-            val = collision_probability(c, states[k, 4], 0.01 * np.eye(2), np.array(p.size), pred.xy[0, k],
-                                        pred.heading[0, k], pred.cov[0, k], pred.size[0])
-            best = max(best, float(val))
-        return best
+        return float(_closed_form_steps(states, pred).max())
 
     chosen = p_of(res.trajectory.states)
     family = [p_of(t.states) for _, t in fallback_family(obs.ego, sc.road, sc.dt, 30)]
@@ -280,13 +299,8 @@ def test_discounted_degraded_ranking_returns_the_lowest_discounted_probability(t
     by step) at most the fallback family's lowest + the switch margin, and the status says how it
     was ranked."""
     from riskplan.planning.fallback import fallback_family
-    from riskplan.risk import collision_probability
-    from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
 
-    sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
-                                             + np.outer(np.arange(120), [1.0, 0, 0, 0])])
-    pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
-    obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
+    sc, pred, obs = _obstacle_beside_ego(tmp_path, 4000.0)
     tau = 0.7
     cfg = HybridConfig(sampling=SamplingConfig(p_coll_max=1e-6, min_goals=0), degraded_rank="discounted",
                        degraded_tau=tau)
@@ -294,14 +308,7 @@ def test_discounted_degraded_ranking_returns_the_lowest_discounted_probability(t
     assert res.counts["degraded"] == 1 and "discounted" in res.status
 
     def discounted(states):
-        p = BMW_320I
-        best = 0.0
-        for k in range(1, states.shape[0]):
-            c = states[k, :2] + p.rear_axle_to_center * np.array([np.cos(states[k, 4]), np.sin(states[k, 4])])
-            val = collision_probability(c, states[k, 4], 0.01 * np.eye(2), np.array(p.size), pred.xy[0, k],
-                                        pred.heading[0, k], pred.cov[0, k], pred.size[0])
-            best = max(best, float(val) * np.exp(-k * sc.dt / tau))
-        return best
+        return _closed_form_discounted(states, pred, sc.dt, tau)
 
     chosen = discounted(res.trajectory.states)
     family = [discounted(t.states) for _, t in fallback_family(obs.ego, sc.road, sc.dt, 30)]
@@ -314,25 +321,13 @@ def test_threshold_on_the_discounted_probability_bounds_what_is_returned(tmp_pat
     the trajectory's discounted probability; with a wide covariance it rejects fewer goals than the
     paper's threshold, and the returned plan's discounted probability (closed form, step by step)
     is below P_coll,max."""
-    from riskplan.risk import collision_probability
-    from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
-
-    sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
-                                             + np.outer(np.arange(120), [1.0, 0, 0, 0])])
-    pred = GroundTruthPredictor(CovarianceModel(variance=100.0)).predict(sc.obstacles, 0, 30, sc.dt)
-    obs = Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt)
+    sc, pred, obs = _obstacle_beside_ego(tmp_path, 100.0)
     paper = HybridPlanner(HybridConfig(), model=model).plan(obs)
     cfg = HybridConfig(threshold_on="discounted")
     res = HybridPlanner(cfg, model=model).plan(obs)
     assert res.status.startswith("ok") and res.counts["degraded"] == 0
     assert res.counts["rejected_risk"] < paper.counts["rejected_risk"]
-    d = 0.0
-    for k in range(1, res.trajectory.states.shape[0]):
-        x = res.trajectory.states[k]
-        c = x[:2] + BMW_320I.rear_axle_to_center * np.array([np.cos(x[4]), np.sin(x[4])])
-        val = collision_probability(c, x[4], 0.01 * np.eye(2), np.array(BMW_320I.size), pred.xy[0, k],
-                                    pred.heading[0, k], pred.cov[0, k], pred.size[0])
-        d = max(d, float(val) * np.exp(-k * sc.dt / cfg.degraded_tau))
+    d = _closed_form_discounted(res.trajectory.states, pred, sc.dt, cfg.degraded_tau)
     assert d <= cfg.sampling.p_coll_max + 1e-9
     with pytest.raises(ValueError):
         HybridConfig(threshold_on="mean")

@@ -309,7 +309,9 @@ class HybridPlanner:
         counts["degraded"] = int(bool(degraded))
         # what ranks the candidates: the cost (paper); in degraded mode with degraded_rank
         # "discounted" the discounted collision probability first, the cost breaking ties
-        rank = self._discounted(p_steps, obs.dt) if degraded and cfg.degraded_rank == "discounted" else None
+        rank = None
+        if degraded and cfg.degraded_rank == "discounted":  # p_thr is that already under threshold_on="discounted"
+            rank = p_thr if cfg.threshold_on == "discounted" else self._discounted(p_steps, obs.dt)
         # the lateral road bounds, relative to where the ego is: a candidate is off the road when
         # it leaves them by more than the ego's footprint already does now (a car starting close
         # to the edge of a narrow lane must not make every candidate "off the road")
