@@ -67,6 +67,44 @@ def _table(raw: dict, planners: list[str], header: list[str]) -> list[str]:
     return lines + ["", STAGE_NOTE]
 
 
+def _figure(raw: dict, planners: list[str], path: Path) -> None:
+    """Cycle-time distributions (empirical CDF, log time axis) and the hybrid-style stage medians."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
+    for name in planners:
+        c = np.sort(1e3 * np.asarray(raw[name]["cycles"]))
+        if c.size:
+            ax.plot(c, np.arange(1, c.size + 1) / c.size, label=f"{name} (median {np.median(c):.1f} ms)")
+    ax.set_xscale("log")
+    ax.set_xlabel("planning cycle [ms]")
+    ax.set_ylabel("share of cycles")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    ax.set_title("cycle time, every cycle pooled")
+    labels: list[str] = []
+    for j, name in enumerate(planners):
+        st = {k: v for k, v in raw[name]["stages"].items() if k not in ("total", "cpu_total") and v}
+        y = len(labels) + np.arange(len(st))
+        med = [1e3 * float(np.median(v)) for v in st.values()]
+        p95 = [1e3 * float(np.percentile(v, 95)) for v in st.values()]
+        bx.barh(y, p95, color=f"C{j}", alpha=0.35)
+        bx.barh(y, med, color=f"C{j}", label=f"{name}: median (dark), p95 (light)")
+        labels += [f"{name}: {k}" for k in st]
+    bx.set_yticks(np.arange(len(labels)), labels, fontsize=7)
+    bx.invert_yaxis()
+    bx.set_xscale("log")
+    bx.set_xlabel("stage time [ms]")
+    bx.legend(fontsize=7, loc="lower right")
+    bx.set_title("stages (over the cycles that ran them)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def _empty(planners: list[str]) -> dict:
     return {p: {"cycles": [], "stages": {}, "counts": {}, "runs": 0} for p in planners}
 
@@ -88,8 +126,9 @@ def _merge(paths: list[str], out: Path) -> int:
         header.append(f"- `{Path(p).name}`: {meta.get('command', '?')}; {meta.get('machine', '?')}; "
                       f"{meta.get('started', '?')} to {meta.get('finished', '?')}, "
                       f"{len(meta.get('done', []))} scenarios")
-    lines = _table(raw, planners, header)
+    lines = _table(raw, planners, header) + ["", f"Figure: `{out.with_suffix('.png').name}`."]
     out.write_text("\n".join(lines) + "\n")
+    _figure(raw, planners, out.with_suffix(".png"))
     print("\n".join(lines))
     return 0
 
@@ -177,8 +216,9 @@ def main() -> int:
               f"Scenarios: {len(meta['done'])}; predictor {args.predictor}; replanning every step; "
               "one process, one thread" + (f", pinned to CPU {args.cpu}" if args.cpu is not None else "") + ".",
               f"Run {meta['started']} to {meta.get('finished', '?')}; machine at the end: {describe()}."]
-    lines = _table(raw, planners, header)
+    lines = _table(raw, planners, header) + ["", f"Figure: `{out.with_suffix('.png').name}`."]
     out.write_text("\n".join(lines) + "\n")
+    _figure(raw, planners, out.with_suffix(".png"))
     print("\n".join(lines))
     return 0
 
