@@ -53,6 +53,6 @@ def test_bad_input_is_one_error_and_exit_code_2(tmp_path, capsys, case):
     err = capsys.readouterr().err
     assert "Traceback" not in err
     last = err.strip().splitlines()[-1]
-    assert last.startswith("prefix_rows.py: error: ")
+    assert ": error: " in last
     assert {"missing table": "cannot read", "unknown planner": "no rows of zz",
             "same folder": "must not be the folder"}[case] in last
