@@ -14,7 +14,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ORDER = [
     ("summary.md", "Summary"),
-    ("session13.md", "2026-12-22 (session 13): performance on a quiet machine, the WaleNet table continued"),
+    ("session13.md", "2026-12-22 (session 13): dev-600 under WaleNet complete, performance on a quiet machine"),
     ("session12.md", "2026-12-22: degraded mode ranked by the discounted collision probability (WaleNet)"),
     ("session10.md", "2026-12-21: dev-600 under WaleNet (four planners), prediction pass cost, goal timing fixed"),
     ("session9.md", "2026-12-18 (evening): four planners and ablations on dev-200, collision breakdown, WaleNet"),
