@@ -29,8 +29,8 @@ class SamplingConfig:
         outside the network's domain are dropped before the threshold, and where fewer than
         ``keep_lowest`` goals are below it the lowest-risk others top them up to ``keep_lowest``
     ego_sigma : standard deviation of the ego position [m] in every risk evaluation (ours)
-    min_goals : goal states wanted per cycle (ours, 900: about 800 candidates after the network's
-        domain check): where the grid gives fewer (on-road, below
+    min_goals : goal states wanted per cycle (ours, 900; measured: a median of 682 candidates per
+        cycle after the domain and limit checks, quick-50 + dev-200): where the grid gives fewer (on-road, below
         the threshold), dx and dy are shrunk by a common factor and the grid resampled
     densify_rounds : resampling rounds at most; min_dx, min_dy : the finest densities [m]
     footprint_margin : margin [m] the goal's footprint keeps from the lateral bounds (goals whose
