@@ -110,7 +110,11 @@ def _empty(planners: list[str]) -> dict:
 
 
 def _merge(paths: list[str], out: Path) -> int:
-    parts = [json.loads(Path(p).read_text()) for p in paths]
+    try:
+        parts = [json.loads(Path(p).read_text()) for p in paths]
+    except (OSError, ValueError) as exc:
+        print(f"error: cannot read a shard's JSON: {exc}", file=sys.stderr)
+        return 2
     planners = [p for p in parts[0] if not p.startswith("_")]
     raw = _empty(planners)
     for part in parts:
@@ -146,6 +150,12 @@ def main() -> int:
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results" / "planner_timing.md"))
     args = ap.parse_args()
     out = Path(args.out)
+    try:
+        i_shard, n_shard = (int(x) for x in args.shard.split("/"))
+    except ValueError:
+        i_shard = n_shard = 0
+    if not 1 <= i_shard <= n_shard:
+        ap.error(f"--shard needs I/N with 1 <= I <= N, got {args.shard!r}")
     if args.merge:
         return _merge(args.merge, out)
     if args.cpu is not None:
@@ -164,7 +174,6 @@ def main() -> int:
         files = sorted(folder.glob("*.xml"))
     if args.limit:
         files = files[: args.limit]
-    i_shard, n_shard = (int(x) for x in args.shard.split("/"))
     files = files[i_shard - 1::n_shard]
     planners = args.planners.split(",")
     command = ("`.venv/bin/python benchmarks/bench_planner.py --scenarios " + args.scenarios
