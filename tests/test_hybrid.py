@@ -189,6 +189,52 @@ def test_injected_refinement_failure_falls_back_to_braking(tmp_path, model):
     assert check_limits(res.trajectory.states, res.trajectory.controls).ok
 
 
+class _HoldSpeedRefiner:
+    """A refiner that "succeeds" with the hold-speed manoeuvre along the lane, whatever it is asked."""
+
+    name = "hold-speed"
+
+    def __init__(self, road, dt):
+        self.road, self.dt, self.calls, self.last = road, dt, 0, None
+
+    def refine(self, x0, ref_states, ref_controls=None, a_prev=None):
+        from riskplan.planning.fallback import braking_trajectory
+
+        self.calls += 1
+        self.last = braking_trajectory(x0, self.road, self.dt, len(ref_states) - 1, 0.0)
+        return RefineResult(self.last.states, self.last.controls, True, "injected hold speed", 0.0)
+
+
+@pytest.mark.parametrize("competes, margin", [(True, 1.0), (True, 0.02), (False, 1.0)])
+def test_a_refined_trajectory_above_the_threshold_competes_with_the_fallback(tmp_path, model, competes, margin):
+    """refined_competes: every refined attempt (here: holding 10 m/s into a parked car 20 m ahead)
+    fails only P_coll,max. The least risky one is kept unless a fallback option is safer by more
+    than switch_margin (1.0: never), else the fallback takes over (here braking, far safer: the
+    closed form says by how much); without refined_competes the fallback takes over at once."""
+    from riskplan.planning.fallback import FallbackConfig
+
+    sc = _scene(tmp_path, static_obstacles=[(32.0, 0.0)])
+    obs = _obs(sc)
+    refiner = _HoldSpeedRefiner(sc.road, sc.dt)
+    cfg = HybridConfig(refined_competes=competes, fallback=FallbackConfig(switch_margin=margin))
+    res = HybridPlanner(cfg, model=model, refiner=refiner).plan(obs)
+    assert refiner.calls == cfg.refine_attempts and res.counts["rejected_refined_risk"] == refiner.calls
+    assert "refinement failed for 3 candidates (refined trajectory above P_coll,max" in res.status
+    pred = obs.predictions
+    p_held = float(_closed_form_steps(refiner.last.states, pred).max())
+    p_res = float(_closed_form_steps(res.trajectory.states, pred).max())
+    assert p_held > 0.5
+    if competes and margin == 1.0:
+        assert not res.fallback and res.status.startswith("degraded") and res.counts["refined_competes"] == 1
+        assert "discounted over 1 s" in res.status and "injected hold speed" in res.status
+        np.testing.assert_allclose(res.trajectory.states, refiner.last.states)
+    else:
+        assert res.fallback and res.status.startswith("fallback")
+        assert res.counts.get("refined_competes", 0) == int(competes)
+        assert p_res < p_held - (margin if competes else 0.0)
+        assert check_limits(res.trajectory.states, res.trajectory.controls).ok
+
+
 def test_start_from_standstill(tmp_path, planner):
     sc = _scene(tmp_path, ego_v=0.0)
     res = planner.plan(_obs(sc))

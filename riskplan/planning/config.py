@@ -152,6 +152,11 @@ class HybridConfig:
         times exp(-T / degraded_tau) and the trajectory's discounted probability)
     degraded_tau : time constant [s] of the "discounted" ranking (ours: 1 s, chosen before any
         run and not tuned)
+    refined_competes : when every refined attempt fails only P_coll,max (outside degraded mode),
+        the least risky of them competes with the fallback family as in degraded mode (ranked as
+        ``degraded_rank`` says, kept unless a fallback option is safer by ``fallback.switch_margin``)
+        instead of the fallback taking over unconditionally (ours: a refined trajectory at
+        P = 0.011 was replaced by a braking manoeuvre at P = 0.30 that a following car then hit)
     """
 
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
@@ -175,6 +180,7 @@ class HybridConfig:
     degraded_rank: str = "discounted"
     degraded_tau: float = 1.0
     threshold_on: str = "probability"
+    refined_competes: bool = False
 
     def __post_init__(self) -> None:
         from riskplan.planning.risk_eval import RISK_METHODS

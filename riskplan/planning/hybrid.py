@@ -376,6 +376,8 @@ class HybridPlanner:
         failures = 0
         status = ""
         best = None  # degraded mode: (P, index, result) of the least risky refined trajectory
+        over = None  # refined_competes: (measure, index, result, P) of the least risky one above P_coll,max
+        discount = cfg.degraded_rank == "discounted"
         for idx in cands:
             res = self._refine(ego, states[idx], obs)
             if not res.success:
@@ -410,6 +412,10 @@ class HybridPlanner:
                 failures += 1
                 counts["rejected_refined_risk"] = counts.get("rejected_refined_risk", 0) + 1
                 status = f"refined trajectory above P_coll,max (P = {p_ref:.2e})"
+                if cfg.refined_competes:
+                    m_ref = float(self._discounted(p_ref_steps, obs.dt)[0]) if discount else p_ref
+                    if over is None or m_ref < over[0]:
+                        over = (m_ref, idx, res, p_ref)
                 continue
             timings["refinement"] = time.perf_counter() - t6
             timings["total"] = time.perf_counter() - t0
@@ -426,8 +432,18 @@ class HybridPlanner:
                                   selected=traj, selected_status=f"refined #{int(idx)}, {res.status}{late}",
                                   feas=feas, rank=rank)
         pre = degraded + "; " if degraded else ""
-        return self._fallback(obs, road, f"{pre}refinement failed for {failures} candidates ({status})", timings,
-                              counts, t0, states, p_traj, terms["total"], feas=feas, rank=rank)
+        reason = f"{pre}refinement failed for {failures} candidates ({status})"
+        if over is not None:  # refined_competes: the least risky refined attempt against the fallback family
+            _, idx, res, p_ref = over
+            counts["degraded"] = 1
+            counts["refined_competes"] = 1
+            rank = self._discounted(p_steps, obs.dt) if discount else None
+            traj = Trajectory(res.states, res.controls, obs.dt)
+            return self._fallback(obs, road, reason, timings, counts, t0, states, p_traj, terms["total"],
+                                  selected=traj, selected_status=f"refined #{int(idx)} (P = {p_ref:.2e}), "
+                                  f"{res.status}{late}", feas=feas, rank=rank)
+        return self._fallback(obs, road, reason, timings, counts, t0, states, p_traj, terms["total"],
+                              feas=feas, rank=rank)
 
     def _previous_plan(self, obs: Observation, n1: int) -> np.ndarray | None:
         """The last returned plan shifted to ``obs``'s time step and extended to ``n1`` states by
@@ -486,6 +502,10 @@ def _hybrid_no_threshold():
     return HybridPlanner(HybridConfig(use_threshold=False), name="hybrid-no-threshold")
 
 
+def _hybrid_refined_competes():
+    return HybridPlanner(HybridConfig(refined_competes=True), name="hybrid-refined-competes")
+
+
 register("hybrid", _hybrid)
 register("rbfn-only", _rbfn_only)
 register("hybrid-timed", _hybrid_timed)
@@ -493,4 +513,5 @@ register("hybrid-timed", _hybrid_timed)
 register("hybrid-mahalanobis", _hybrid_mahalanobis)
 register("hybrid-gl21", _hybrid_gl21)
 register("hybrid-no-threshold", _hybrid_no_threshold)
+register("hybrid-refined-competes", _hybrid_refined_competes)
 register("hybrid-topup", _hybrid_topup)  # opt-in goal top-up (SamplingConfig.top_up), to be measured
