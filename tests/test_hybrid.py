@@ -506,3 +506,68 @@ def test_an_ablation_variant_uses_its_risk_model_in_every_stage(tmp_path, model,
     assert "above P_coll,max" in res.status and res.counts["fallback_options"] >= 12  # the fallback ran
     assert {kind for kind, _ in used} == {"goal", "trajectory"}
     assert {m for _, m in used} == {method}
+
+
+class _DomainCut:
+    """The shipped model, with every goal state left of ``y_min`` (goal y [m] in the road frame of
+    the straight test road) declared outside the training domain."""
+
+    def __init__(self, model, y_min: float) -> None:
+        self._m, self.y_min = model, y_min
+
+    def __getattr__(self, name):
+        return getattr(self._m, name)
+
+    def in_domain(self, q):
+        return self._m.in_domain(q) & (np.asarray(q)[:, 6] >= self.y_min)
+
+    def predict(self, q, out_of_domain="warn", return_mask=False):
+        states, mask = self._m.predict(q, out_of_domain=out_of_domain, return_mask=True)
+        mask = mask & (np.asarray(q)[:, 6] >= self.y_min)
+        return (states, mask) if return_mask else states
+
+
+@pytest.mark.parametrize("first", [False, True])
+def test_goals_below_the_threshold_outside_the_domain_do_not_force_the_fallback(tmp_path, model, first,
+                                                                                monkeypatch):
+    """Every goal below P_coll,max lies outside the network's domain: by default the cycle ends in
+    the fallback; with ``domain_first`` the out-of-domain goals go before the threshold, none is
+    left below it, the keep_lowest lowest-risk in-domain goals are kept and give a plan."""
+    sc = _scene(tmp_path)
+    cut = _DomainCut(model, y_min=0.5)
+    planner = HybridPlanner(HybridConfig(sampling=SamplingConfig(domain_first=first)), model=cut)
+    real_goals = planner._goals
+
+    def goals(ego, road, predictions, counts, timings):
+        g, p = real_goals(ego, road, predictions, counts, timings)
+        return g, np.where(g.xy[:, 1] < 0.5, 0.0, 0.5)  # the low-risk goals are the cut ones
+
+    monkeypatch.setattr(planner, "_goals", goals)
+    res = planner.plan(_obs(sc))
+    c = res.counts
+    if first:
+        assert c["outside_domain"] > 0 and c["kept_lowest"] == 100
+        assert not res.fallback and c["candidates"] >= 1
+        assert "no goal state inside" not in res.status
+    else:
+        assert res.fallback and res.status.startswith("fallback: no goal state inside the MP-RBFN training domain")
+
+
+@pytest.mark.parametrize("first", [False, True])
+def test_the_last_plan_is_a_candidate_when_no_primitive_is_left(tmp_path, model, first):
+    """After one executed step, a cycle whose goals are all outside the domain: by default the
+    fallback; with ``domain_first`` the last plan, shifted, is the one candidate and is returned
+    (the road is empty, so it is below the threshold)."""
+    sc = _scene(tmp_path)
+    cut = _DomainCut(model, y_min=-np.inf)
+    planner = HybridPlanner(HybridConfig(sampling=SamplingConfig(domain_first=first)), model=cut)
+    planner.reset(sc)
+    plan0 = planner.plan(_obs(sc))
+    assert not plan0.fallback
+    cut.y_min = np.inf  # from now on no goal is inside the domain
+    res = planner.plan(_obs(sc, ego=plan0.trajectory.states[1].copy(), k=1))
+    if first:
+        assert not res.fallback and res.counts["candidates"] == 1 and res.counts["previous_plan"] == 1
+        np.testing.assert_allclose(res.trajectory.states[:5], plan0.trajectory.states[1:6], atol=0.05)
+    else:
+        assert res.fallback and "no goal state inside" in res.status

@@ -14,7 +14,8 @@ _PACKAGE_SCENARIO = Path(__file__).resolve().parents[1] / "data" / "DEU_IV21-3_1
 DEFAULT_SCENARIO = _PACKAGE_SCENARIO
 RENDER_FORMATS = (".gif", ".mp4")
 PLANNERS = ("hybrid, rbfn-only, mpc-only, frenetix, follow; variants: hybrid-timed, hybrid-mahalanobis, "
-            "hybrid-gl21, hybrid-no-threshold, hybrid-topup, hybrid-refined-competes")
+            "hybrid-gl21, hybrid-no-threshold, hybrid-topup, hybrid-refined-competes, "
+            "hybrid-domain-first")
 """The registry's planner names (riskplan.planning.registry; kept as text so that --help imports no planner)."""
 PREDICTORS = "ground-truth, ground-truth-growing, constant-velocity, wale-net"
 """riskplan.scenario.prediction.PREDICTORS, as text."""

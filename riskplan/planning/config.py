@@ -28,6 +28,14 @@ class SamplingConfig:
     top_up : (ours, opt-in, planner ``hybrid-topup``; not yet measured in closed loop at scale) goals
         outside the network's domain are dropped before the threshold, and where fewer than
         ``keep_lowest`` goals are below it the lowest-risk others top them up to ``keep_lowest``
+    domain_first : (ours, opt-in, planner ``hybrid-domain-first``; not yet measured in closed loop
+        at scale) goals outside the network's domain are dropped before the threshold, so that the
+        paper's "none below P_coll,max: keep the keep_lowest lowest-risk ones" applies to goals the
+        network can take (by default a cycle whose goals below the threshold all lie outside the
+        domain ends in the fallback: "no goal state inside the MP-RBFN training domain", the last
+        plan's status in 12 of the hybrid's 83 dev-600 collisions under WaleNet); and where no
+        primitive is left, the last plan, shifted (``HybridConfig.reuse_previous``), is still a
+        candidate. ``top_up`` implies the first half
     ego_sigma : standard deviation of the ego position [m] in every risk evaluation (ours)
     min_goals : goal states wanted per cycle (ours, 900; measured: a median of 682 candidates per
         cycle after the domain and limit checks, quick-50 + dev-200): where the grid gives fewer (on-road, below
@@ -46,6 +54,7 @@ class SamplingConfig:
     p_coll_max: float = 0.01
     keep_lowest: int = 100
     top_up: bool = False
+    domain_first: bool = False
     ego_sigma: float = 0.1
     min_goals: int = 900
     densify_rounds: int = 2

@@ -242,7 +242,9 @@ class HybridPlanner:
         # top_up (opt-in): goals outside the network's training domain are dropped before the
         # threshold, so that the lowest-risk goals kept are goals the network can take (dropping
         # them after kept no candidate at all in some low-speed cycles)
-        dom = self.model.in_domain(q) if sc.top_up and len(q) else np.ones(len(q), bool)
+        # domain_first (opt-in): the same without the top-up
+        first = sc.top_up or sc.domain_first
+        dom = self.model.in_domain(q) if first and len(q) else np.ones(len(q), bool)
         counts["outside_domain"] = int((~dom).sum())
         dropped_outside = 0  # with no goal inside, all stay (the network's mask then drops them)
         if dom.any() and not dom.all():
@@ -268,11 +270,11 @@ class HybridPlanner:
         states = states[inside]
         t3 = time.perf_counter()
         timings["inference"] = t3 - t2
-        if states.shape[0] == 0:
+        prev = self._previous_plan(obs, states.shape[1]) if cfg.reuse_previous else None
+        if states.shape[0] == 0 and (prev is None or not sc.domain_first):
             return self._fallback(obs, road, "no goal state inside the MP-RBFN training domain", timings,
                                   counts, t0)
         states[:, 0] = ego  # the primitive starts exactly at the observed state
-        prev = self._previous_plan(obs, states.shape[1]) if cfg.reuse_previous else None
         counts["previous_plan"] = int(prev is not None)
         if prev is not None:  # the last plan, shifted: one more candidate, checked like the others
             states = np.concatenate([states, prev[None]], axis=0)
@@ -498,6 +500,10 @@ def _hybrid_topup():
     return HybridPlanner(HybridConfig(sampling=SamplingConfig(top_up=True)), name="hybrid-topup")
 
 
+def _hybrid_domain_first():
+    return HybridPlanner(HybridConfig(sampling=SamplingConfig(domain_first=True)), name="hybrid-domain-first")
+
+
 def _hybrid_no_threshold():
     return HybridPlanner(HybridConfig(use_threshold=False), name="hybrid-no-threshold")
 
@@ -514,4 +520,5 @@ register("hybrid-mahalanobis", _hybrid_mahalanobis)
 register("hybrid-gl21", _hybrid_gl21)
 register("hybrid-no-threshold", _hybrid_no_threshold)
 register("hybrid-refined-competes", _hybrid_refined_competes)
+register("hybrid-domain-first", _hybrid_domain_first)  # opt-in (SamplingConfig.domain_first), to be measured
 register("hybrid-topup", _hybrid_topup)  # opt-in goal top-up (SamplingConfig.top_up), to be measured
