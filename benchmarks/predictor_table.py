@@ -101,7 +101,7 @@ def figure(table: dict[str, dict[str, dict]], names: list[str], path: Path) -> P
     n = table[labels[0]][names[0]]["n"]
     ax.set_xticks(range(len(labels)), labels)
     ax.set_ylabel("collisions [% of scenarios], 95 % CI")
-    ax.set_title(f"Collision rate by predictor ({n} scenarios, every planner in every column)")
+    ax.set_title(f"Collision rate by predictor\n({n} scenarios, every planner in every column)", fontsize=10)
     ax.legend(fontsize=8, loc="upper left")
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
