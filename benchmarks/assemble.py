@@ -14,7 +14,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ORDER = [
     ("summary.md", "Summary"),
-    ("session14.md", "2026-12-22 (session 14): dev-600 under constant velocity complete, ground truth begun, refined-vs-fallback A/B"),
+    ("session14.md", "2026-12-22 (session 14): dev-600 under constant velocity complete, ground truth begun, "
+                     "refined-vs-fallback A/B"),
     ("session13.md", "2026-12-22 (session 13): dev-600 under WaleNet complete, performance on a quiet machine"),
     ("session12.md", "2026-12-22: degraded mode ranked by the discounted collision probability (WaleNet)"),
     ("session10.md", "2026-12-21: dev-600 under WaleNet (four planners), prediction pass cost, goal timing fixed"),

@@ -11,7 +11,7 @@ planner ran in every run are counted (with ``--prefix-of LIST``: the longest pre
 they all ran, a uniform random sample when LIST is shuffled), so a column differs from the next only
 by the predictor. Rates carry Wilson 95 % intervals; in every run the first planner is compared with
 each other one by an exact McNemar test on the per-scenario collision outcome
-(riskplan.report.stats). The figure draws the collision rate (its at-fault part solid, the rest
+(riskplan.report.stats.paired_tests). The figure draws the collision rate (its at-fault part solid, the rest
 light) with the interval, one group per predictor.
 """
 
@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 from riskplan.bench.jobs import read_scenario_list
-from riskplan.report.stats import exact_mcnemar, wilson_interval
+from riskplan.report.stats import paired_tests, wilson_interval
 
 NEEDED = {"scenario", "planner", "outcome", "at_fault"}
 
@@ -154,16 +154,13 @@ def main(argv: list[str] | None = None) -> None:
         print(f"| {p} | " + " | ".join(cells) + " |")
     a = names[0]
     for lab, by in runs.items():
+        rows = [dict(by[p][s], label=p) for p in names for s in common]
+        tests = [t for t in paired_tests(rows, lambda r: r["outcome"] == "collision") if t["a"] == a]
         parts = []
-        for b in names[1:]:
-            x = [by[a][s]["outcome"] == "collision" for s in common]
-            y = [by[b][s]["outcome"] == "collision" for s in common]
-            only_a = sum(i and not j for i, j in zip(x, y, strict=True))
-            only_b = sum(j and not i for i, j in zip(x, y, strict=True))
-            na, nb = table[lab][a]["collision"], table[lab][b]["collision"]
-            ratio = f"{na / nb:.2f}" if nb else "undefined"
-            p_value = exact_mcnemar(only_a, only_b)
-            parts.append(f"{b}: ratio {ratio}, {only_a} vs {only_b} discordant, p = {p_value:.2g}")
+        for t in tests:
+            nb = table[lab][t["b"]]["collision"]
+            ratio = f"{table[lab][a]['collision'] / nb:.2f}" if nb else "undefined"
+            parts.append(f"{t['b']}: ratio {ratio}, {t['only_a']} vs {t['only_b']} discordant, p = {t['p']:.2g}")
         if parts:
             print(f"\n- {lab}, collisions of {a} against " + "; ".join(parts))
     if args.figure:

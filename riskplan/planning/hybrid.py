@@ -377,8 +377,9 @@ class HybridPlanner:
             return PlanResult(traj, f"ok (P = {p_traj[cands[0]]:.2e}{late})", False, timings, counts)
         failures = 0
         status = ""
-        best = None  # degraded mode: (P, index, result) of the least risky refined trajectory
-        over = None  # refined_competes: (measure, index, result, P) of the least risky one above P_coll,max
+        # (measure, index, result, P) of the least risky refined trajectory: in degraded mode, or
+        # (refined_competes) of those above P_coll,max outside it
+        best = None
         discount = cfg.degraded_rank == "discounted"
         for idx in cands:
             res = self._refine(ego, states[idx], obs)
@@ -406,7 +407,7 @@ class HybridPlanner:
             if degraded:
                 m_ref = p_ref if rank is None else float(self._discounted(p_ref_steps, obs.dt)[0])
                 if best is None or m_ref < best[0]:
-                    best = (m_ref, idx, res)
+                    best = (m_ref, idx, res, p_ref)
                 continue
             if cfg.threshold_on == "discounted":
                 p_ref = float(self._discounted(p_ref_steps, obs.dt)[0])
@@ -416,8 +417,8 @@ class HybridPlanner:
                 status = f"refined trajectory above P_coll,max (P = {p_ref:.2e})"
                 if cfg.refined_competes:
                     m_ref = float(self._discounted(p_ref_steps, obs.dt)[0]) if discount else p_ref
-                    if over is None or m_ref < over[0]:
-                        over = (m_ref, idx, res, p_ref)
+                    if best is None or m_ref < best[0]:
+                        best = (m_ref, idx, res, p_ref)
                 continue
             timings["refinement"] = time.perf_counter() - t6
             timings["total"] = time.perf_counter() - t0
@@ -427,23 +428,19 @@ class HybridPlanner:
             return PlanResult(traj, f"ok ({sym} = {p_ref:.2e}, {res.status}{late})", False, timings, counts)
         timings["refinement"] = time.perf_counter() - t6
         counts["rejected_refinement"] = failures
-        if best is not None:
-            p_ref, idx, res = best
+        reason = f"{degraded + '; ' if degraded else ''}refinement failed for {failures} candidates ({status})"
+        if best is not None:  # the least risky refined trajectory competes with the fallback family
+            _, idx, res, p_ref = best
             traj = Trajectory(res.states, res.controls, obs.dt)
-            return self._fallback(obs, road, degraded, timings, counts, t0, states, p_traj, terms["total"],
-                                  selected=traj, selected_status=f"refined #{int(idx)}, {res.status}{late}",
-                                  feas=feas, rank=rank)
-        pre = degraded + "; " if degraded else ""
-        reason = f"{pre}refinement failed for {failures} candidates ({status})"
-        if over is not None:  # refined_competes: the least risky refined attempt against the fallback family
-            _, idx, res, p_ref = over
-            counts["degraded"] = 1
-            counts["refined_competes"] = 1
-            rank = self._discounted(p_steps, obs.dt) if discount else None
-            traj = Trajectory(res.states, res.controls, obs.dt)
+            if degraded:
+                reason, selected = degraded, f"refined #{int(idx)}, {res.status}{late}"
+            else:  # refined_competes: every refined attempt failed only P_coll,max
+                counts["degraded"] = 1
+                counts["refined_competes"] = 1
+                rank = self._discounted(p_steps, obs.dt) if discount else None
+                selected = f"refined #{int(idx)} (P = {p_ref:.2e}), {res.status}{late}"
             return self._fallback(obs, road, reason, timings, counts, t0, states, p_traj, terms["total"],
-                                  selected=traj, selected_status=f"refined #{int(idx)} (P = {p_ref:.2e}), "
-                                  f"{res.status}{late}", feas=feas, rank=rank)
+                                  selected=traj, selected_status=selected, feas=feas, rank=rank)
         return self._fallback(obs, road, reason, timings, counts, t0, states, p_traj, terms["total"],
                               feas=feas, rank=rank)
 

@@ -10,7 +10,8 @@ baseline's. Counted over the longest prefix of the shuffled dev-600 list so cove
 import csv
 import sys
 
-from scipy.stats import binomtest
+from riskplan.bench.jobs import read_scenario_list
+from riskplan.report.stats import exact_mcnemar
 
 BASE = "benchmarks/results/dev600_cv/results.csv"
 ORDER = "benchmarks/lists/dev-600-shuffled.txt"
@@ -23,7 +24,7 @@ def fallbacks(row: dict) -> int:
 def main() -> None:
     base = {r["scenario"]: r for r in csv.DictReader(open(BASE)) if r["planner"] == "hybrid"}
     var = {r["scenario"]: r for r in csv.DictReader(open(sys.argv[1]))}
-    order = [line.strip().removesuffix(".xml") for line in open(ORDER) if line.strip()]
+    order = read_scenario_list(ORDER)
     n = 0
     for s in order:
         if fallbacks(base[s]) > 0 and s not in var:
@@ -45,7 +46,7 @@ def main() -> None:
         v = sum(value(s, col) == want for s in pre)
         b_only = sum(base[s][col] == want and value(s, col) != want for s in pre)
         v_only = sum(base[s][col] != want and value(s, col) == want for s in pre)
-        p = binomtest(b_only, b_only + v_only, 0.5).pvalue if b_only + v_only else 1.0
+        p = exact_mcnemar(b_only, v_only)
         print(f"{label}: hybrid {b} ({100 * b / n:.1f} %), variant {v} ({100 * v / n:.1f} %); "
               f"hybrid only {b_only} vs variant only {v_only}, exact McNemar p = {p:.2g}")
     for s in ran:
