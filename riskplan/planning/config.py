@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from riskplan.planning.fallback import FallbackConfig
 from riskplan.planning.refine import RefineConfig
+from riskplan.planning.risk_refine import RiskRefineConfig
 
 
 @dataclass(frozen=True)
@@ -166,6 +167,13 @@ class HybridConfig:
         ``degraded_rank`` says, kept unless a fallback option is safer by ``fallback.switch_margin``)
         instead of the fallback taking over unconditionally (ours: a refined trajectory at
         P = 0.011 was replaced by a braking manoeuvre at P = 0.30 that a following car then hit)
+    risk_refine : (ours, opt-in, planner ``hybrid-risk-refine``) when a refined trajectory fails
+        P_coll,max, or in degraded mode, a second, risk-aware refinement of the same primitive
+        (:mod:`riskplan.planning.risk_refine`: the tracking OCP plus the convexified exact risk,
+        started from the plain solution) is tried and must pass the same checks; in degraded mode
+        the less risky of the two competes (the paper's refinement has no collision terms: a
+        primitive below P_coll,max was refined into a trajectory at P = 0.10)
+    risk_refine_settings : its weights and rounds (:class:`RiskRefineConfig`)
     """
 
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
@@ -190,6 +198,8 @@ class HybridConfig:
     degraded_tau: float = 1.0
     threshold_on: str = "probability"
     refined_competes: bool = False
+    risk_refine: bool = False
+    risk_refine_settings: RiskRefineConfig = field(default_factory=RiskRefineConfig)
 
     def __post_init__(self) -> None:
         from riskplan.planning.risk_eval import RISK_METHODS

@@ -63,6 +63,7 @@ class HybridPlanner:
         self._timing = None    # the goal's timing (config.goal_timing), set by reset()
         self.last_candidates = None  # the last cycle's sampled candidates and their collision probabilities
         self._last = None      # (time step, states, controls) of the last refined plan
+        self._risk_refiner = None  # built on first use (HybridConfig.risk_refine)
         if self.refiner is None and config.use_refinement:
             self.refiner = build_refiner(config.refine_backend, config.refine, params)
 
@@ -381,42 +382,65 @@ class HybridPlanner:
         # (refined_competes) of those above P_coll,max outside it
         best = None
         discount = cfg.degraded_rank == "discounted"
+        margin_ok = max(e0, 0.5 * cfg.cost.road_margin)
+
+        def road_fail(r, idx: int) -> str:
+            """Why a refined trajectory of candidate ``idx`` fails the road checks ("" if it does not)."""
+            # it must stay on the road where its primitive did (within half the margin: the MPC
+            # does not follow the primitive to the millimetre)
+            if not off[idx] and road_excess(r.states[None], road, cfg.cost.road_margin, p).max() > margin_ok:
+                return "refined trajectory leaves the road"
+            k = self._first_contact(r.states)
+            if k >= 0 and (min_contact < 0 or k < min_contact):
+                return "refined trajectory touches the road boundary"
+            return ""
+
         for idx in cands:
             res = self._refine(ego, states[idx], obs)
             if not res.success:
                 failures += 1
                 status = res.status
                 continue
-            # the refined trajectory must stay on the road where its primitive did
-            # (within half the margin: the MPC does not follow the primitive to the millimetre)
-            if not off[idx] and road_excess(res.states[None], road, cfg.cost.road_margin, p).max() \
-                    > max(e0, 0.5 * cfg.cost.road_margin):
+            why = road_fail(res, idx)
+            if why:
                 failures += 1
-                status = "refined trajectory leaves the road"
-                continue
-            k = self._first_contact(res.states)
-            if k >= 0 and (min_contact < 0 or k < min_contact):
-                failures += 1
-                counts["rejected_boundary"] += 1
-                status = "refined trajectory touches the road boundary"
+                status = why
+                if "boundary" in why:
+                    counts["rejected_boundary"] += 1
                 continue
             # what is executed is the refined trajectory: its own collision probability decides
             # (the MPC may move away from a primitive that breaks the vehicle limits)
             p_ref, p_ref_steps = trajectory_risk(res.states[None], obs.predictions, sc.ego_sigma, p, cfg.risk_method)
-            p_ref = float(p_ref[0])
+            p_ref, p_ref_steps = float(p_ref[0]), p_ref_steps[0]
             if degraded:
-                m_ref = p_ref if rank is None else float(self._discounted(p_ref_steps, obs.dt)[0])
+                m_ref = p_ref if rank is None else float(self._discounted(p_ref_steps[None], obs.dt)[0])
+                if cfg.risk_refine:  # the less risky of the plain and the risk-aware refinement
+                    rr = self._risk_refined(ego, states[idx], res, obs, counts, lambda r, i=idx: road_fail(r, i))
+                    if rr is not None:
+                        m2 = rr[1] if rank is None else float(self._discounted(rr[2][None], obs.dt)[0])
+                        if m2 < m_ref:
+                            res, p_ref, m_ref = rr[0], rr[1], m2
+                            counts["risk_refined"] = counts.get("risk_refined", 0) + 1
                 if best is None or m_ref < best[0]:
                     best = (m_ref, idx, res, p_ref)
                 continue
             if cfg.threshold_on == "discounted":
-                p_ref = float(self._discounted(p_ref_steps, obs.dt)[0])
+                p_ref = float(self._discounted(p_ref_steps[None], obs.dt)[0])
+            if cfg.use_threshold and p_ref > sc.p_coll_max and cfg.risk_refine:
+                rr = self._risk_refined(ego, states[idx], res, obs, counts, lambda r, i=idx: road_fail(r, i))
+                if rr is not None:
+                    p2 = rr[1] if cfg.threshold_on == "probability" else float(self._discounted(rr[2][None],
+                                                                                                obs.dt)[0])
+                    if p2 < p_ref:
+                        res, p_ref, p_ref_steps = rr[0], p2, rr[2]
+                        if p2 <= sc.p_coll_max:
+                            counts["risk_refined"] = counts.get("risk_refined", 0) + 1
             if cfg.use_threshold and p_ref > sc.p_coll_max:
                 failures += 1
                 counts["rejected_refined_risk"] = counts.get("rejected_refined_risk", 0) + 1
                 status = f"refined trajectory above P_coll,max (P = {p_ref:.2e})"
                 if cfg.refined_competes:
-                    m_ref = float(self._discounted(p_ref_steps, obs.dt)[0]) if discount else p_ref
+                    m_ref = float(self._discounted(p_ref_steps[None], obs.dt)[0]) if discount else p_ref
                     if best is None or m_ref < best[0]:
                         best = (m_ref, idx, res, p_ref)
                 continue
@@ -443,6 +467,23 @@ class HybridPlanner:
                                   selected=traj, selected_status=selected, feas=feas, rank=rank)
         return self._fallback(obs, road, reason, timings, counts, t0, states, p_traj, terms["total"],
                               feas=feas, rank=rank)
+
+    def _risk_refined(self, ego: np.ndarray, prim: np.ndarray, res, obs: Observation, counts: dict, road_fail):
+        """The risk-aware refinement of primitive ``prim`` (N + 1, 5) from the plain refinement
+        ``res`` (``HybridConfig.risk_refine``): (result, P_c,zeta, p_steps (N,)) when it converged
+        within the limits and passes ``road_fail`` (the plain refinement's road checks), else None."""
+        cfg = self.config
+        if self._risk_refiner is None:
+            from riskplan.planning.risk_refine import RiskAwareRefiner
+
+            self._risk_refiner = RiskAwareRefiner(cfg.risk_refine_settings, cfg.refine, self.params)
+        counts["risk_refine_tried"] = counts.get("risk_refine_tried", 0) + 1
+        out, p2, steps = self._risk_refiner.refine(ego, prim, res, obs.predictions, cfg.sampling.ego_sigma,
+                                                   a_prev=self._a_prev(obs), method=cfg.risk_method)
+        if not out.success or road_fail(out):
+            counts["risk_refine_failed"] = counts.get("risk_refine_failed", 0) + 1
+            return None
+        return out, p2, steps
 
     def _previous_plan(self, obs: Observation, n1: int) -> np.ndarray | None:
         """The last returned plan shifted to ``obs``'s time step and extended to ``n1`` states by
@@ -505,6 +546,10 @@ def _hybrid_no_threshold():
     return HybridPlanner(HybridConfig(use_threshold=False), name="hybrid-no-threshold")
 
 
+def _hybrid_risk_refine():
+    return HybridPlanner(HybridConfig(risk_refine=True), name="hybrid-risk-refine")
+
+
 def _hybrid_refined_competes():
     return HybridPlanner(HybridConfig(refined_competes=True), name="hybrid-refined-competes")
 
@@ -517,5 +562,6 @@ register("hybrid-mahalanobis", _hybrid_mahalanobis)
 register("hybrid-gl21", _hybrid_gl21)
 register("hybrid-no-threshold", _hybrid_no_threshold)
 register("hybrid-refined-competes", _hybrid_refined_competes)
+register("hybrid-risk-refine", _hybrid_risk_refine)
 register("hybrid-domain-first", _hybrid_domain_first)  # opt-in (SamplingConfig.domain_first), to be measured
 register("hybrid-topup", _hybrid_topup)  # opt-in goal top-up (SamplingConfig.top_up), to be measured

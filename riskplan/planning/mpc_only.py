@@ -28,7 +28,7 @@ from riskplan.planning.cost import cost_terms
 from riskplan.planning.fallback import braking_trajectory, risk_checked_fallback
 from riskplan.planning.refine import ELLIPSE_MAX, _combined_expr, _finish, apply_sqp_options, apply_vehicle_constraints
 from riskplan.planning.registry import register
-from riskplan.planning.risk_eval import trajectory_risk
+from riskplan.planning.risk_eval import risk_linearisation, trajectory_risk
 from riskplan.types import Observation, PlanResult, Trajectory
 from riskplan.vehicle.params import BMW_320I, VehicleParams
 
@@ -181,19 +181,7 @@ class MpcOnlyPlanner:
         return out
 
     def _risk_params(self, states: np.ndarray, pred) -> tuple[np.ndarray, float]:
-        cfg = self.config
-        h = cfg.fd_step
-        stack = [states]
-        for dx, dy in ((h, 0.0), (-h, 0.0), (0.0, h), (0.0, -h)):
-            moved = states.copy()
-            moved[:, 0] += dx
-            moved[:, 1] += dy
-            stack.append(moved)
-        p_max, p_steps = trajectory_risk(np.stack(stack), pred, cfg.ego_sigma, self.params)
-        p0 = np.concatenate([[0.0], p_steps[0]])
-        gx = np.concatenate([[0.0], (p_steps[1] - p_steps[2]) / (2 * h)])
-        gy = np.concatenate([[0.0], (p_steps[3] - p_steps[4]) / (2 * h)])
-        return np.stack([p0, gx, gy], -1), float(p_max[0])
+        return risk_linearisation(states, pred, self.config.ego_sigma, self.params, self.config.fd_step)
 
     def plan(self, obs: Observation) -> PlanResult:
         cfg, s = self.config, self._solver

@@ -96,3 +96,34 @@ def trajectory_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
     if k < n1:
         p_steps = np.concatenate([p_steps, np.repeat(p_steps[:, -1:], n1 - k, axis=1)], axis=1)
     return p_steps.max(axis=1), p_steps
+
+
+def risk_linearisation(states: np.ndarray, pred: Predictions, ego_sigma: float, params: VehicleParams = BMW_320I,
+                       step: float = 0.05, method: str = "exact") -> tuple[np.ndarray, float]:
+    """Per-step collision probability of one trajectory and its gradient in the position.
+
+    Central finite differences of :func:`trajectory_risk`'s per-step maximum over obstacles (the
+    closed form has no derivative that acados could use), for the convexified risk terms of the
+    risk-aware OCPs (``mpc-only`` and the hybrid's risk-aware refinement).
+
+    Parameters
+    ----------
+    states : (N + 1, 5) [x, y, v, delta, theta] (rear axle)
+    step : finite-difference step [m]
+
+    Returns
+    -------
+    lin : (N + 1, 3) [P_k, dP_k/dx, dP_k/dy] [-, 1/m, 1/m]; row 0 (the present) is 0
+    p_max : P_c,zeta of ``states`` (max over steps 1..N)
+    """
+    stack = [states]
+    for dx, dy in ((step, 0.0), (-step, 0.0), (0.0, step), (0.0, -step)):
+        moved = states.copy()
+        moved[:, 0] += dx
+        moved[:, 1] += dy
+        stack.append(moved)
+    p_max, p_steps = trajectory_risk(np.stack(stack), pred, ego_sigma, params, method)
+    p0 = np.concatenate([[0.0], p_steps[0]])
+    gx = np.concatenate([[0.0], (p_steps[1] - p_steps[2]) / (2 * step)])
+    gy = np.concatenate([[0.0], (p_steps[3] - p_steps[4]) / (2 * step)])
+    return np.stack([p0, gx, gy], -1), float(p_max[0])
