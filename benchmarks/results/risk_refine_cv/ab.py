@@ -1,6 +1,6 @@
 """Stratified paired A/B of a hybrid variant against the hybrid rows of benchmarks/results/dev600_cv.
 
-    python benchmarks/results/risk_refine_cv/ab.py VARIANT_RESULTS.csv [--planner NAME]
+    python benchmarks/results/risk_refine_cv/ab.py VARIANT_RESULTS.csv [--planner NAME] [--base RESULTS.csv]
 
 Strata (make_list.py): C = the dev-600 scenarios whose baseline hybrid run collided (all of them
 run), O = the others (a uniform sample of them run). Per stratum the paired counts and the exact
@@ -21,8 +21,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results")
     ap.add_argument("--planner", default="hybrid-risk-refine")
+    ap.add_argument("--base", default=BASE, help="the baseline table (default: %(default)s)")
     args = ap.parse_args()
-    base = {r["scenario"]: r for r in csv.DictReader(open(BASE)) if r["planner"] == "hybrid"}
+    base = {r["scenario"]: r for r in csv.DictReader(open(args.base)) if r["planner"] == "hybrid"}
     var = {r["scenario"]: r for r in csv.DictReader(open(args.results)) if r["planner"] == args.planner}
     n_all = len(base)
     strata = {"C": [s for s in base if base[s]["outcome"] == "collision"],
