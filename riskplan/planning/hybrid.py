@@ -384,16 +384,20 @@ class HybridPlanner:
         discount = cfg.degraded_rank == "discounted"
         margin_ok = max(e0, 0.5 * cfg.cost.road_margin)
 
-        def road_fail(r, idx: int) -> str:
-            """Why a refined trajectory of candidate ``idx`` fails the road checks ("" if it does not)."""
+        def disc(steps: np.ndarray) -> float:  # the discounted probability of one trajectory's (N,) steps
+            return float(self._discounted(steps[None], obs.dt)[0])
+
+        def road_fail(r, idx: int) -> tuple[str, bool]:
+            """Why a refined trajectory of candidate ``idx`` fails the road checks ("" if it does not),
+            and whether it is the map's road boundary."""
             # it must stay on the road where its primitive did (within half the margin: the MPC
             # does not follow the primitive to the millimetre)
             if not off[idx] and road_excess(r.states[None], road, cfg.cost.road_margin, p).max() > margin_ok:
-                return "refined trajectory leaves the road"
+                return "refined trajectory leaves the road", False
             k = self._first_contact(r.states)
             if k >= 0 and (min_contact < 0 or k < min_contact):
-                return "refined trajectory touches the road boundary"
-            return ""
+                return "refined trajectory touches the road boundary", True
+            return "", False
 
         for idx in cands:
             res = self._refine(ego, states[idx], obs)
@@ -401,23 +405,22 @@ class HybridPlanner:
                 failures += 1
                 status = res.status
                 continue
-            why = road_fail(res, idx)
+            why, boundary = road_fail(res, idx)
             if why:
                 failures += 1
                 status = why
-                if "boundary" in why:
-                    counts["rejected_boundary"] += 1
+                counts["rejected_boundary"] += int(boundary)
                 continue
             # what is executed is the refined trajectory: its own collision probability decides
             # (the MPC may move away from a primitive that breaks the vehicle limits)
             p_ref, p_ref_steps = trajectory_risk(res.states[None], obs.predictions, sc.ego_sigma, p, cfg.risk_method)
             p_ref, p_ref_steps = float(p_ref[0]), p_ref_steps[0]
             if degraded:
-                m_ref = p_ref if rank is None else float(self._discounted(p_ref_steps[None], obs.dt)[0])
+                m_ref = p_ref if rank is None else disc(p_ref_steps)
                 if cfg.risk_refine:  # the less risky of the plain and the risk-aware refinement
-                    rr = self._risk_refined(ego, states[idx], res, obs, counts, lambda r, i=idx: road_fail(r, i))
+                    rr = self._risk_refined(ego, states[idx], res, obs, counts, lambda r, i=idx: road_fail(r, i)[0])
                     if rr is not None:
-                        m2 = rr[1] if rank is None else float(self._discounted(rr[2][None], obs.dt)[0])
+                        m2 = rr[1] if rank is None else disc(rr[2])
                         if m2 < m_ref:
                             res, p_ref, m_ref = rr[0], rr[1], m2
                             counts["risk_refined"] = counts.get("risk_refined", 0) + 1
@@ -425,12 +428,11 @@ class HybridPlanner:
                     best = (m_ref, idx, res, p_ref)
                 continue
             if cfg.threshold_on == "discounted":
-                p_ref = float(self._discounted(p_ref_steps[None], obs.dt)[0])
+                p_ref = disc(p_ref_steps)
             if cfg.use_threshold and p_ref > sc.p_coll_max and cfg.risk_refine:
-                rr = self._risk_refined(ego, states[idx], res, obs, counts, lambda r, i=idx: road_fail(r, i))
+                rr = self._risk_refined(ego, states[idx], res, obs, counts, lambda r, i=idx: road_fail(r, i)[0])
                 if rr is not None:
-                    p2 = rr[1] if cfg.threshold_on == "probability" else float(self._discounted(rr[2][None],
-                                                                                                obs.dt)[0])
+                    p2 = rr[1] if cfg.threshold_on == "probability" else disc(rr[2])
                     if p2 < p_ref:
                         res, p_ref, p_ref_steps = rr[0], p2, rr[2]
                         if p2 <= sc.p_coll_max:
@@ -440,7 +442,7 @@ class HybridPlanner:
                 counts["rejected_refined_risk"] = counts.get("rejected_refined_risk", 0) + 1
                 status = f"refined trajectory above P_coll,max (P = {p_ref:.2e})"
                 if cfg.refined_competes:
-                    m_ref = float(self._discounted(p_ref_steps[None], obs.dt)[0]) if discount else p_ref
+                    m_ref = disc(p_ref_steps) if discount else p_ref
                     if best is None or m_ref < best[0]:
                         best = (m_ref, idx, res, p_ref)
                 continue

@@ -110,6 +110,12 @@ ELLIPSE_MAX = 0.998
 small slack an L1 penalty still allows never exceeds the exact limit checked afterwards."""
 
 
+def acados_status_text(status: int) -> str:
+    """acados' SQP return status in words."""
+    return {0: "success", 1: "failure", 2: "max iterations", 3: "minimum step", 4: "QP failure"}.get(
+        status, f"status {status}")
+
+
 def controls_from_states(states: np.ndarray, dt: float) -> np.ndarray:
     """Finite-difference controls (..., N, 2) [a, v_delta] of a state sequence (..., N + 1, 5)."""
     return np.stack([np.diff(states[..., 2], axis=-1), np.diff(states[..., 3], axis=-1)], -1) / dt
@@ -277,8 +283,7 @@ class AcadosRefiner:
         elapsed = time.perf_counter() - t0
         controls = io_.get_u_all(n, 2)
         iters = int(s.get_stats("sqp_iter"))
-        text = {0: "success", 1: "failure", 2: "max iterations", 3: "minimum step", 4: "QP failure"}.get(
-            status, f"status {status}")
+        text = acados_status_text(status)
         return _finish(x0, controls, cfg.dt, self.params, status == 0, f"acados {text}", elapsed, iters)
 
 

@@ -34,6 +34,7 @@ from riskplan.planning.refine import (
     RefineResult,
     _combined_expr,
     _finish,
+    acados_status_text,
     apply_sqp_options,
     apply_vehicle_constraints,
 )
@@ -183,8 +184,7 @@ class RiskAwareRefiner:
             elapsed += time.perf_counter() - t0
             iters += int(s.get_stats("sqp_iter"))
             rounds += 1
-            status_text = {0: "success", 1: "failure", 2: "max iterations", 3: "minimum step",
-                           4: "QP failure"}.get(status, f"status {status}")
+            status_text = acados_status_text(status)
             res = _finish(x0, io_.get_u_all(n, 2), rc.dt, self.params, status == 0,
                           f"acados risk-aware {status_text}", elapsed, iters)
             if not res.success:
