@@ -106,12 +106,12 @@ def test_grid_projection_equals_kdtree_all_shipped_and_dev_maps():
     _check_projection(_real_roads(files), 6)
 
 
-def _numpy_frame(road: RoadModel, states: np.ndarray, margin: float) -> dict[str, np.ndarray]:
+def _numpy_frame(road: RoadModel, states: np.ndarray, margin: float, corners=CORNERS) -> dict[str, np.ndarray]:
     """The numpy form that riskplan.planning.cost used before the fused frame (KD-tree)."""
     s, d = road.project_kdtree(states[..., :2])
     th = states[..., 4]
     c, sn = np.cos(th), np.sin(th)
-    cp = np.stack([states[..., :2] + np.stack([lon * c - lat * sn, lon * sn + lat * c], -1) for lon, lat in CORNERS])
+    cp = np.stack([states[..., :2] + np.stack([lon * c - lat * sn, lon * sn + lat * c], -1) for lon, lat in corners])
     s_c, d_c = road.project_kdtree(cp)
     lo, hi = road.lateral_bounds(s_c, margin=margin)
     excess = (np.maximum(lo - d_c, 0.0) + np.maximum(d_c - hi, 0.0)).max(axis=0)
@@ -167,3 +167,97 @@ def test_cost_terms_use_the_frame(real_roads):
     np.testing.assert_allclose(terms["velocity"], w.velocity * dt * np.sum(dv**2, -1)
                                + w.velocity_terminal * dv[:, -1] ** 2, rtol=1e-12, atol=1e-12)
     assert np.array_equal(terms["off_road"], road_excess(st, road, w.road_margin).max(-1) > 0.0)
+
+
+def _numpy_cost_terms(states, dt, road, p_coll, w, params):
+    """The numpy form of cost_terms (before the fused terms kernel): the oracle of the kernel."""
+    from riskplan.geometry import wrap_angle
+    from riskplan.vehicle.limits import available_acceleration
+
+    x = states[:, 1:]
+    s, d = road.project_kdtree(x[..., :2])
+    dv = x[..., 2] - road.velocity_at(s)
+    dth = wrap_angle(x[..., 4] - road.heading_at(s))
+    acc = np.diff(states[..., 2], axis=-1) / dt
+    a_bar = np.where(acc < 0, params.a_max, available_acceleration(states[:, :-1, 2], params))
+    jerk = np.diff(acc, axis=-1) / dt
+    front = params.rear_axle_to_center + 0.5 * params.length
+    rear = params.rear_axle_to_center - 0.5 * params.length
+    half = 0.5 * params.width
+    corners = ((front, half), (front, -half), (rear, half), (rear, -half))
+    excess = _numpy_frame(road, x, w.road_margin, corners)["excess"]
+    terms = {
+        "velocity": w.velocity * dt * np.sum(dv**2, -1) + w.velocity_terminal * dv[:, -1] ** 2,
+        "acceleration": w.acceleration * dt * np.sum((acc / a_bar) ** 2, -1),
+        "jerk": w.jerk * dt * np.sum((jerk / params.jerk_max) ** 2, -1),
+        "path": w.path * dt * np.sum(d**2, -1) + w.path_terminal * d[:, -1] ** 2,
+        "orientation": w.orientation * dt * np.sum(dth**2, -1) + w.orientation_terminal * dth[:, -1] ** 2,
+        "collision": w.collision * (100.0 * np.asarray(p_coll)) ** 2,
+        "road": w.road * dt * np.sum(excess**2, -1),
+    }
+    terms["total"] = sum(terms.values())
+    terms["road_excess"] = np.max(excess, -1)
+    return terms
+
+
+def test_fused_cost_terms_equal_the_numpy_form(real_roads):
+    """Every term of the compiled cost (projection kernel with safe cells and the coarse grid, then
+    the terms kernel) against the numpy form with KD-tree projection, on real and synthetic roads,
+    with a non-zero road weight, random collision probabilities and states far off the path."""
+    from riskplan.planning.config import CostWeights
+    from riskplan.planning.cost import cost_terms
+    from riskplan.vehicle.params import BMW_320I
+
+    rng = np.random.default_rng(11)
+    w, dt = CostWeights(road=3.0), 0.1
+    for road in list(_synthetic_roads().values()) + real_roads:
+        st = _states(road, rng, c=120)
+        st = np.concatenate([st[:, :1], st], 1)  # (C, N + 1, 5)
+        st[:, :, 2] = np.abs(st[:, :, 2] + rng.normal(0, 1.5, st.shape[:2]))  # accelerating and braking
+        st[:4, :, :2] += rng.uniform(40, 400, (4, 1, 2))                      # beyond the fine grid
+        p = rng.uniform(0, 0.2, len(st))
+        got = cost_terms(st, dt, road, p, w, BMW_320I)
+        ref = _numpy_cost_terms(st, dt, road, p, w, BMW_320I)
+        for k in ref:
+            np.testing.assert_allclose(got[k], ref[k], rtol=1e-12, atol=1e-9, err_msg=k)
+        assert np.array_equal(got["off_road"], ref["road_excess"] > 0.0)
+        assert got["off_road"].any() and not got["off_road"].all()
+
+
+def test_safe_cells_are_inside_the_bounds(real_roads):
+    """Oracle for the skipped corners: points drawn uniformly in cells flagged safe all have road
+    excess exactly 0 by the KD-tree form, and a real map has safe cells at all."""
+    rng = np.random.default_rng(12)
+    for road in real_roads:
+        g = road.grid_index()
+        safe = np.flatnonzero(g.safe_cells(road, 0.1))
+        assert len(safe) > 0
+        k = rng.choice(safe, min(len(safe), 4000))
+        iy, ix = np.divmod(k, g.nx)
+        pts = np.stack([g.x0 + (ix + rng.uniform(size=len(k))) * g.g,
+                        g.y0 + (iy + rng.uniform(size=len(k))) * g.g], -1)
+        s_c, d_c = road.project_kdtree(pts)
+        lo, hi = road.lateral_bounds(s_c, margin=0.1)
+        assert np.all(d_c >= lo) and np.all(d_c <= hi)
+
+
+@pytest.mark.slow
+def test_fused_cost_terms_equal_the_numpy_form_on_dev_maps():
+    """The fused cost (safe cells, coarse grid) against the numpy form on every 50th dev map."""
+    from riskplan.planning.config import CostWeights
+    from riskplan.planning.cost import cost_terms
+    from riskplan.vehicle.params import BMW_320I
+
+    if not DEV.is_dir():
+        pytest.skip("dev scenarios not unpacked")
+    rng = np.random.default_rng(13)
+    w = CostWeights(road=3.0)
+    for road in _real_roads(sorted(DEV.glob("*.xml"))[::50]):
+        st = _states(road, rng, c=80)
+        st = np.concatenate([st[:, :1], st], 1)
+        st[:3, :, :2] += rng.uniform(40, 400, (3, 1, 2))
+        p = rng.uniform(0, 0.2, len(st))
+        got = cost_terms(st, 0.1, road, p, w, BMW_320I)
+        ref = _numpy_cost_terms(st, 0.1, road, p, w, BMW_320I)
+        for k in ref:
+            np.testing.assert_allclose(got[k], ref[k], rtol=1e-12, atol=1e-9, err_msg=k)

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from riskplan.geometry import wrap_angle
 from riskplan.planning.config import CostWeights
+from riskplan.planning.cost_kernel import TERMS, terms_kernel
 from riskplan.scenario.projection import road_frame
-from riskplan.vehicle.limits import available_acceleration
 from riskplan.vehicle.params import BMW_320I, VehicleParams
 
 
@@ -30,34 +29,26 @@ def cost_terms(states: np.ndarray, dt: float, road, p_coll: np.ndarray, weights:
     Integrals are Riemann sums over the steps after the current one; terminal terms use the last state.
     """
     w = weights
-    x = states[:, 1:]
+    states = np.asarray(states, dtype=np.float64)
     # fused (riskplan.scenario.projection.road_frame): projection of every state and of its
-    # footprint corners, reference profiles and lateral bounds in one compiled pass
+    # footprint corners, reference profiles and lateral bounds in one compiled pass; then every
+    # term in a second one (riskplan.planning.cost_kernel; the numpy form is in the tests)
     front = params.rear_axle_to_center + 0.5 * params.length
     rear = params.rear_axle_to_center - 0.5 * params.length
     half = 0.5 * params.width
-    frame = road_frame(road, x, np.array([(front, half), (front, -half), (rear, half), (rear, -half)]),
-                       w.road_margin)
-    d = frame["d"]
-    v = x[..., 2]
-    dv = v - frame["v_ref"]
-    dth = wrap_angle(x[..., 4] - frame["heading"])
-    acc = np.diff(states[..., 2], axis=-1) / dt  # (C, N)
-    a_bar = np.where(acc < 0, params.a_max, available_acceleration(states[:, :-1, 2], params))
-    jerk = np.diff(acc, axis=-1) / dt
-    excess = frame["excess"]  # = road_excess(states, road, w.road_margin, params)
-    terms = {
-        "velocity": w.velocity * dt * np.sum(dv**2, -1) + w.velocity_terminal * dv[:, -1] ** 2,
-        "acceleration": w.acceleration * dt * np.sum((acc / a_bar) ** 2, -1),
-        "jerk": w.jerk * dt * np.sum((jerk / params.jerk_max) ** 2, -1),
-        "path": w.path * dt * np.sum(d**2, -1) + w.path_terminal * d[:, -1] ** 2,
-        "orientation": w.orientation * dt * np.sum(dth**2, -1) + w.orientation_terminal * dth[:, -1] ** 2,
-        "collision": w.collision * (100.0 * np.asarray(p_coll)) ** 2,
-        "road": w.road * dt * np.sum(excess**2, -1),
-    }
-    terms["total"] = sum(terms.values())
+    frame = road_frame(road, states[:, 1:], np.array([(front, half), (front, -half), (rear, half), (rear, -half)]),
+                       w.road_margin, stacked=True)
+    wv = np.array([w.velocity, w.velocity_terminal, w.acceleration, w.jerk, w.path, w.path_terminal,
+                   w.orientation, w.orientation_terminal, w.road, 0.0, 0.0])
+    out = np.empty((len(states), len(TERMS)))
+    terms_kernel(np.ascontiguousarray(states), frame, float(dt), wv, float(params.a_max),
+                 float(params.v_switch), float(params.jerk_max), out)
+    terms = {k: out[:, i] for i, k in enumerate(TERMS[:-1])}
+    terms["collision"] = w.collision * (100.0 * np.asarray(p_coll, dtype=float)) ** 2
+    terms["total"] = (terms["velocity"] + terms["acceleration"] + terms["jerk"] + terms["path"]
+                      + terms["orientation"] + terms["collision"] + terms["road"])
     # not costs: by how much and whether the candidates leave the road bounds
-    terms["road_excess"] = np.max(excess, -1)
+    terms["road_excess"] = out[:, -1]
     terms["off_road"] = terms["road_excess"] > 0.0
     return terms
 
