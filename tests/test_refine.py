@@ -96,3 +96,28 @@ def test_jerk_term_smooths_a_jerky_reference_and_matches_ipopt(tight):
     assert a.controls[0, 0] < free.controls[0, 0]
     no_jerk = AcadosRefiner(RefineConfig(tol=1e-9, max_iter=100, jerk_weight=0.0)).refine(x0, ref, u)
     assert np.abs(np.diff(no_jerk.controls[:, 0])).mean() > np.abs(np.diff(free.controls[:, 0])).mean()
+
+
+def test_rti_first_keeps_the_first_step_only_within_the_limits():
+    """``rti_first``: the first SQP step is kept when its re-simulated trajectory is within the
+    limits (then it is close to the converged solution), and otherwise the SQP iterates on to the
+    converged solution (oracle: the default refiner, which always iterates to ``tol``)."""
+    sqp, rti = AcadosRefiner(RefineConfig()), AcadosRefiner(RefineConfig(rti_first=True))
+    cases = [_lane_change(v, off) for v in (4.0, 10.0, 18.0, 25.0) for off in (-3.5, 1.0, 3.5, 8.0, 12.0)]
+    kinds = set()
+    for x0, ref in cases:
+        a, b = sqp.refine(x0, ref), rti.refine(x0, ref)
+        if not a.success:
+            continue
+        assert b.success, b.status
+        assert check_limits(b.states, b.controls).ok
+        np.testing.assert_allclose(b.states, rollout(x0, b.controls, 0.1), atol=1e-12)
+        if b.status == "acados first SQP step":
+            kinds.add("first")
+            assert b.iterations == 1
+            assert np.abs(b.states[:, :2] - a.states[:, :2]).max() < 0.3
+        else:
+            kinds.add("iterated")
+            assert "after the first step" in b.status and b.iterations > 1
+            np.testing.assert_allclose(b.states, a.states, atol=1e-3)
+    assert kinds == {"first", "iterated"}, kinds

@@ -175,6 +175,41 @@ class StageIO:
     def _p(self, arr):
         return arr.ctypes.data
 
+    def set_max_iter(self, value: int) -> None:
+        """The SQP iteration limit, changed between solves (``ocp_nlp_solver_opts_set``; the
+        Python wrapper's ``options_set`` does not offer it)."""
+        from ctypes import byref, c_char_p, c_int, c_void_p
+
+        s = self._s
+        if not hasattr(self, "_opts_set"):
+            self._opts_set = s.shared_lib.ocp_nlp_solver_opts_set
+            self._opts_set.argtypes = [c_void_p, c_void_p, c_char_p, c_void_p]
+        self._max_iter = c_int(int(value))
+        self._opts_set(s.nlp_config, s.nlp_opts, b"max_iter", byref(self._max_iter))
+
+    def set_rows(self, field: bytes, rows, k0: int = 0) -> None:
+        """Set stage ``k0 + i`` of ``field`` (b"x", b"u" or b"yref") to row ``i`` of ``rows``, a
+        C-contiguous float64 (n, dim) array (one pointer computed, then plain integer offsets)."""
+        s = self._s
+        base = rows.ctypes.data
+        step = rows.strides[0]
+        if field == b"yref":
+            fn, a, b = self._cost_set, s.nlp_config, s.nlp_in
+        else:
+            fn, a, b = self._out_set, s.nlp_config, s.nlp_out
+        dims = s.nlp_dims
+        for i in range(rows.shape[0]):
+            fn(a, dims, b, k0 + i, field, base + i * step)
+
+    def get_rows(self, field: bytes, out) -> None:
+        """Stage ``i``'s ``field`` into row ``i`` of ``out``, C-contiguous float64 (n, dim)."""
+        s = self._s
+        base = out.ctypes.data
+        step = out.strides[0]
+        fn, a, dims, b = self._out_get, s.nlp_config, s.nlp_dims, s.nlp_out
+        for i in range(out.shape[0]):
+            fn(a, dims, b, i, field, base + i * step)
+
     def set_x(self, stage: int, value) -> None:
         s = self._s
         self._out_set(s.nlp_config, s.nlp_dims, s.nlp_out, stage, b"x", self._p(value))
@@ -196,7 +231,5 @@ class StageIO:
         import numpy as np
 
         out = np.empty((n, nu))
-        s = self._s
-        for k in range(n):
-            self._out_get(s.nlp_config, s.nlp_dims, s.nlp_out, k, b"u", self._p(out[k]))
+        self.get_rows(b"u", out)
         return out

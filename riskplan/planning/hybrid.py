@@ -20,7 +20,7 @@ import numpy as np
 from riskplan.planning.config import HybridConfig, SamplingConfig
 from riskplan.planning.cost import cost_terms, road_excess
 from riskplan.planning.fallback import risk_checked_fallback
-from riskplan.planning.refine import build_refiner, controls_from_states
+from riskplan.planning.refine import RefineConfig, build_refiner, controls_from_states
 from riskplan.planning.registry import register
 from riskplan.planning.risk_eval import footprint_centers, pose_risk, trajectory_risk
 from riskplan.planning.sampling import footprint_on_road, sample_goals
@@ -552,6 +552,10 @@ def _hybrid_risk_refine():
     return HybridPlanner(HybridConfig(risk_refine=True), name="hybrid-risk-refine")
 
 
+def _hybrid_rti():
+    return HybridPlanner(HybridConfig(refine=RefineConfig(rti_first=True)), name="hybrid-rti")
+
+
 def _hybrid_refined_competes():
     return HybridPlanner(HybridConfig(refined_competes=True), name="hybrid-refined-competes")
 
@@ -567,3 +571,4 @@ register("hybrid-refined-competes", _hybrid_refined_competes)
 register("hybrid-risk-refine", _hybrid_risk_refine)
 register("hybrid-domain-first", _hybrid_domain_first)  # opt-in (SamplingConfig.domain_first), to be measured
 register("hybrid-topup", _hybrid_topup)  # opt-in goal top-up (SamplingConfig.top_up), to be measured
+register("hybrid-rti", _hybrid_rti)  # opt-in: the first SQP step kept where within the limits (RefineConfig.rti_first)

@@ -66,6 +66,12 @@ class RefineConfig:
     hessian : "EXACT" (with the constraint's curvature, projected to positive definite) or
         "GAUSS_NEWTON"; Gauss-Newton ignores the curvature of the active acceleration ellipse
         and cycled on aggressive primitives from standstill
+    nlp_solver : "SQP" (iterate to ``tol``) or "SQP_RTI" (one SQP step from the primitive, the
+        real-time iteration; the result is re-simulated and limit-checked either way)
+    rti_first : SQP only: stop after the first SQP step (the real-time iteration from the
+        primitive) when its re-simulated trajectory is within the vehicle limits, and iterate on to
+        ``tol`` from there otherwise (ours; off by default). On 400 domain samples the first step was
+        within the limits for 69 %, 2.5 mm (median) from the converged solution (p95 3 cm).
     """
 
     horizon_steps: int = 30
@@ -81,6 +87,8 @@ class RefineConfig:
     globalization: str = "FIXED_STEP"
     hessian: str = "EXACT"
     levenberg_marquardt: float = 0.0
+    nlp_solver: str = "SQP"
+    rti_first: bool = False
 
 
 @dataclass
@@ -165,7 +173,7 @@ def apply_vehicle_constraints(ocp, params: VehicleParams, slack_weight: float, t
 
 def apply_sqp_options(opts, n: int, dt: float, max_iter: int, hessian: str = "EXACT",
                       globalization: str = "FIXED_STEP", levenberg_marquardt: float = 0.0,
-                      tol: float | None = None) -> None:
+                      tol: float | None = None, nlp_solver: str = "SQP") -> None:
     """SQP with HPIPM (partial condensing) and ERK RK4, one step per interval (the numpy scheme)."""
     opts.tf = n * dt
     opts.integrator_type = "ERK"
@@ -175,7 +183,9 @@ def apply_sqp_options(opts, n: int, dt: float, max_iter: int, hessian: str = "EX
     opts.hessian_approx = hessian
     if hessian == "EXACT":
         opts.regularize_method = "PROJECT"
-    opts.nlp_solver_type = "SQP"
+    if nlp_solver not in ("SQP", "SQP_RTI"):
+        raise ValueError(f"nlp_solver must be SQP or SQP_RTI, got {nlp_solver!r}")
+    opts.nlp_solver_type = nlp_solver
     opts.nlp_solver_max_iter = max_iter
     if tol is not None:
         opts.nlp_solver_tol_stat = opts.nlp_solver_tol_eq = tol
@@ -233,7 +243,7 @@ class AcadosRefiner:
         apply_vehicle_constraints(ocp, params, config.slack_weight, terminal_bounds=True)
         ocp.constraints.x0 = np.zeros(6)
         apply_sqp_options(ocp.solver_options, n, config.dt, config.max_iter, config.hessian,
-                          config.globalization, config.levenberg_marquardt, config.tol)
+                          config.globalization, config.levenberg_marquardt, config.tol, config.nlp_solver)
         ocp.solver_options.integrator_type = "DISCRETE"
         key = repr((config, params, ELLIPSE_MAX, "v2-jerk"))
         with contextlib.redirect_stdout(io.StringIO()):
@@ -271,12 +281,31 @@ class AcadosRefiner:
         xs[0, 5] = a_prev
         xs[1:, 5] = ref_controls[:, 0]
         ref_controls = np.ascontiguousarray(ref_controls)
-        for k in range(n):
-            io_.set_yref(k, yref[k])
-            io_.set_x(k, xs[k])
-            io_.set_u(k, ref_controls[k])
+        io_.set_rows(b"yref", yref)
+        io_.set_rows(b"x", xs)
+        io_.set_rows(b"u", ref_controls)
         io_.set_yref(n, np.ascontiguousarray(ref_states[n]))
-        io_.set_x(n, xs[n])
+        if cfg.rti_first and cfg.nlp_solver == "SQP":
+            # the real-time iteration: one SQP step; kept if its trajectory is within the limits
+            t0 = time.perf_counter()
+            io_.set_max_iter(1)
+            with quiet_c_stdout():
+                status = s.solve()
+            io_.set_max_iter(cfg.max_iter)
+            elapsed = time.perf_counter() - t0
+            if status in (0, 2):  # success or the iteration limit of 1: the QP step was taken
+                res = _finish(x0, io_.get_u_all(n, 2), cfg.dt, self.params, True, "acados first SQP step",
+                              elapsed, 1)
+                if res.success:
+                    return res
+            # iterate on from the first step's iterate
+            t0 = time.perf_counter()
+            with quiet_c_stdout():
+                status = s.solve()
+            elapsed += time.perf_counter() - t0
+            iters = 1 + int(s.get_stats("sqp_iter"))
+            return _finish(x0, io_.get_u_all(n, 2), cfg.dt, self.params, status == 0,
+                           f"acados {acados_status_text(status)} after the first step", elapsed, iters)
         t0 = time.perf_counter()
         with quiet_c_stdout():
             status = s.solve()

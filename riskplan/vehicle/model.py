@@ -7,6 +7,9 @@ layout of the MP-RBFN output and of every trajectory in the package.
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 
 from riskplan.vehicle.params import BMW_320I, VehicleParams
@@ -76,7 +79,8 @@ def rollout(state0: np.ndarray, controls: np.ndarray, dt: float,
     state = np.asarray(state0, dtype=float)
     controls = np.asarray(controls, dtype=float)
     if state.ndim == 1 and controls.ndim == 2:
-        return _rollout_single(state, controls, dt / substeps, substeps, params.wheelbase)
+        return _rollout_single(np.ascontiguousarray(state), np.ascontiguousarray(controls), dt / substeps,
+                               int(substeps), float(params.wheelbase))
     out = [state]
     h = dt / substeps
     for k in range(controls.shape[-2]):
@@ -86,29 +90,58 @@ def rollout(state0: np.ndarray, controls: np.ndarray, dt: float,
     return np.stack(np.broadcast_arrays(*out), -2)
 
 
+@nb.njit(cache=True)
 def _rollout_single(x0: np.ndarray, controls: np.ndarray, h: float, substeps: int, wheelbase: float) -> np.ndarray:
-    """:func:`rollout` of one trajectory with Python floats (same RK4 scheme, ~10x faster)."""
-    from math import cos, sin, tan
-
-    def f(v, d, th, a, vd):
-        return v * cos(th), v * sin(th), a, vd, v / wheelbase * tan(d)
-
-    out = np.empty((controls.shape[0] + 1, 5))
-    out[0] = x0
-    x, y, v, d, th = (float(c) for c in x0)
-    for k, (a, vd) in enumerate(controls.tolist()):
+    """:func:`rollout` of one trajectory, compiled (the same RK4 scheme and operation order as
+    :func:`rk4_step` on scalars; ``tests/test_vehicle.py`` holds it to the batched numpy form)."""
+    n = controls.shape[0]
+    out = np.empty((n + 1, 5))
+    x = x0[0]
+    y = x0[1]
+    v = x0[2]
+    d = x0[3]
+    th = x0[4]
+    out[0, 0] = x
+    out[0, 1] = y
+    out[0, 2] = v
+    out[0, 3] = d
+    out[0, 4] = th
+    w = h / 6.0
+    for k in range(n):
+        a = controls[k, 0]
+        vd = controls[k, 1]
         for _ in range(substeps):
-            k1 = f(v, d, th, a, vd)
-            k2 = f(v + 0.5 * h * k1[2], d + 0.5 * h * k1[3], th + 0.5 * h * k1[4], a, vd)
-            k3 = f(v + 0.5 * h * k2[2], d + 0.5 * h * k2[3], th + 0.5 * h * k2[4], a, vd)
-            k4 = f(v + h * k3[2], d + h * k3[3], th + h * k3[4], a, vd)
-            w = h / 6.0
-            x += w * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            y += w * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-            v += w * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-            d += w * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
-            th += w * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
-        out[k + 1] = (x, y, v, d, th)
+            k1x = v * math.cos(th)
+            k1y = v * math.sin(th)
+            k1t = v / wheelbase * math.tan(d)
+            v2 = v + 0.5 * h * a
+            d2 = d + 0.5 * h * vd
+            t2 = th + 0.5 * h * k1t
+            k2x = v2 * math.cos(t2)
+            k2y = v2 * math.sin(t2)
+            k2t = v2 / wheelbase * math.tan(d2)
+            v3 = v + 0.5 * h * a
+            d3 = d + 0.5 * h * vd
+            t3 = th + 0.5 * h * k2t
+            k3x = v3 * math.cos(t3)
+            k3y = v3 * math.sin(t3)
+            k3t = v3 / wheelbase * math.tan(d3)
+            v4 = v + h * a
+            d4 = d + h * vd
+            t4 = th + h * k3t
+            k4x = v4 * math.cos(t4)
+            k4y = v4 * math.sin(t4)
+            k4t = v4 / wheelbase * math.tan(d4)
+            x += w * (k1x + 2 * k2x + 2 * k3x + k4x)
+            y += w * (k1y + 2 * k2y + 2 * k3y + k4y)
+            v += w * (a + 2 * a + 2 * a + a)
+            d += w * (vd + 2 * vd + 2 * vd + vd)
+            th += w * (k1t + 2 * k2t + 2 * k3t + k4t)
+        out[k + 1, 0] = x
+        out[k + 1, 1] = y
+        out[k + 1, 2] = v
+        out[k + 1, 3] = d
+        out[k + 1, 4] = th
     return out
 
 
