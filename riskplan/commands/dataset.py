@@ -24,6 +24,9 @@ def add_parser(subparsers) -> None:
     g.add_argument("--xcheck", type=float, default=0.01,
                    help="share of solves re-solved with IPOPT as a cross-check (default 0.01)")
     g.add_argument("--fallback", action="store_true", help="re-solve fatrop failures with IPOPT")
+    g.add_argument("--jit", action="store_true",
+                   help="compile the OCP's functions with the C compiler in every worker (~10 s each, "
+                        "then 1.6x faster solves; same problems and solver)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     g.set_defaults(func=_generate)
     i = sub.add_parser("info", help="count, success rate and timing of a data set")
@@ -43,7 +46,7 @@ def _generate(args: argparse.Namespace) -> int:
     try:
         res = generate(args.out, args.count, workers=args.workers, shard_size=args.shard_size,
                        base_seed=args.seed, ray_address=args.ray, xcheck_fraction=args.xcheck,
-                       fallback=args.fallback, progress=not args.no_progress)
+                       fallback=args.fallback, progress=not args.no_progress, jit=args.jit)
     except ValueError as exc:  # settings mismatch, locked or unwritable folder
         raise UserError(str(exc)) from None
     print(json.dumps(res), file=sys.stdout, flush=True)

@@ -61,6 +61,9 @@ class ShardSpec:
         :meth:`Domain.to_dict`.
     ocp : dict
         OCP configuration (:class:`OCPConfig` fields, vehicle as a dict).
+    jit : bool
+        Evaluate the NLP with compiled machine code (:func:`riskplan.primitives.ocp.solve_min_jerk`);
+        the same problems and solver, so not part of the data set's identity.
     """
 
     index: int
@@ -70,6 +73,7 @@ class ShardSpec:
     fallback: bool
     domain: dict
     ocp: dict
+    jit: bool = False
 
 
 def _ocp_from_dict(d: dict) -> OCPConfig:
@@ -105,15 +109,15 @@ def compute_shard(spec: ShardSpec) -> dict:
     xcheck = rng.uniform(size=n) < spec.xcheck_fraction
     xq, xerr = [], []
     for i in range(n):
-        r = solve_min_jerk(q[i], "fatrop", cfg, check=False)
+        r = solve_min_jerk(q[i], "fatrop", cfg, check=False, jit=spec.jit)
         if not r.ok and spec.fallback:
-            r2 = solve_min_jerk(q[i], "ipopt", cfg, check=False)
+            r2 = solve_min_jerk(q[i], "ipopt", cfg, check=False, jit=spec.jit)
             if r2.ok:
                 r = r2
         states[i], controls[i] = r.states, r.controls
         status[i], solver[i], iters[i] = r.status, SOLVERS.index(r.solver), r.iterations
         if xcheck[i] and r.ok:
-            r2 = solve_min_jerk(q[i], "ipopt", cfg, check=False)
+            r2 = solve_min_jerk(q[i], "ipopt", cfg, check=False, jit=spec.jit)
             xq.append(i)
             xerr.append(np.abs(r2.states - r.states).max() if r2.ok else np.inf)
     # batched re-check (sampled queries are in the ego frame, so par = q[:, 3:])
@@ -289,7 +293,7 @@ def _ray_map(fn: Callable, specs: list, address: str, max_in_flight: int) -> Ite
 def generate(out: str | Path, count: int, workers: int = 2, shard_size: int = 2000, base_seed: int = 0,
              ray_address: str | None = None, domain: Domain = DEFAULT_DOMAIN, cfg: OCPConfig | None = None,
              xcheck_fraction: float = 0.01, fallback: bool = False, progress: bool = True,
-             log: Callable[[str], None] | None = None) -> dict:
+             log: Callable[[str], None] | None = None, jit: bool = False) -> dict:
     """Generate (or complete) a data set of ``count`` sampled boundary conditions.
 
     Parameters
@@ -304,6 +308,8 @@ def generate(out: str | Path, count: int, workers: int = 2, shard_size: int = 20
         fresh local Ray instance); None uses a local process pool
     xcheck_fraction : share of solves re-solved with IPOPT as a cross-check
     fallback : re-solve fatrop failures with IPOPT
+    jit : compile the NLP's functions to machine code in every worker (about 10 s each, then 1.6x
+        faster solves; needs a C compiler); the data are the same problems and solver
 
     Returns
     -------
@@ -318,7 +324,7 @@ def generate(out: str | Path, count: int, workers: int = 2, shard_size: int = 20
     lock = DirLock(out, ".generate.lock", "data set folder").acquire()  # one generate per folder
     try:
         return _generate_locked(out, count, workers, shard_size, base_seed, ray_address, domain, cfg,
-                                xcheck_fraction, fallback, progress, log)
+                                xcheck_fraction, fallback, progress, log, jit)
     finally:
         lock.release()
 
@@ -333,7 +339,7 @@ def _note(msg: str, log: Callable[[str], None] | None) -> None:
 
 
 def _generate_locked(out: Path, count, workers, shard_size, base_seed, ray_address, domain, cfg,
-                     xcheck_fraction, fallback, progress, log) -> dict:
+                     xcheck_fraction, fallback, progress, log, jit=False) -> dict:
     meta = prepare(out, domain, cfg, base_seed, shard_size, xcheck_fraction, fallback)
     meta = json.loads(json.dumps(meta))
     n_shards = -(-int(count) // int(shard_size))
@@ -344,7 +350,7 @@ def _generate_locked(out: Path, count, workers, shard_size, base_seed, ray_addre
         shard_path(out, i).unlink()
         _note(f"{shard_path(out, i).name} is not a valid shard ({why}); recomputing it", log)
     todo = missing_shards(out, n_shards)
-    specs = [ShardSpec(i, shard_size, base_seed, xcheck_fraction, fallback, meta["domain"], meta["ocp"])
+    specs = [ShardSpec(i, shard_size, base_seed, xcheck_fraction, fallback, meta["domain"], meta["ocp"], bool(jit))
              for i in todo]
     t0 = time.perf_counter()
     solves = kept = 0

@@ -132,8 +132,12 @@ def _lat_acc(x, wheelbase):
 
 
 @lru_cache(maxsize=8)
-def _build(cfg: OCPConfig, solver: str):
-    """Build the casadi nlpsol for ``solver`` (cached per process). Returns (solver, meta)."""
+def _build(cfg: OCPConfig, solver: str, jit: bool = False):
+    """Build the casadi nlpsol for ``solver`` (cached per process). Returns (solver, meta).
+
+    ``jit``: compile the NLP's functions to machine code (casadi's JIT through the system C
+    compiler, about 10 s once per process) instead of evaluating them in casadi's virtual machine;
+    the same arithmetic, 1.6x fewer seconds per fatrop solve (BENCHMARKS.md)."""
     import casadi as ca
 
     from riskplan.vehicle.limits import casadi_combined_acceleration
@@ -210,6 +214,8 @@ def _build(cfg: OCPConfig, solver: str):
                 "ipopt": {"print_level": 0, "max_iter": cfg.max_iter, "tol": cfg.tol, "sb": "yes"}}
     else:
         raise ValueError(f"unknown solver {solver!r} (fatrop or ipopt)")
+    if jit:
+        opts.update(jit=True, compiler="shell", jit_options={"flags": ["-O1"], "verbose": False})
     S = ca.nlpsol("min_jerk", solver, nlp, opts)
     meta = dict(lbw=np.array(lbw), ubw=np.array(ubw), lbg=np.array(lbg), ubg=np.array(ubg),
                 nx=nx, nu=nu, n=n)
@@ -279,7 +285,7 @@ def recheck(par: np.ndarray, states_solver: np.ndarray, controls: np.ndarray, cf
 
 def solve_min_jerk(q: np.ndarray, solver: str = "fatrop", cfg: OCPConfig | None = None,
                    warm_start: tuple[np.ndarray, np.ndarray] | None = None,
-                   check: bool = True) -> OCPSolution:
+                   check: bool = True, jit: bool = False) -> OCPSolution:
     """Solve the minimum-jerk OCP for one boundary condition.
 
     Parameters
@@ -291,6 +297,8 @@ def solve_min_jerk(q: np.ndarray, solver: str = "fatrop", cfg: OCPConfig | None 
     check : re-simulate and re-check here; False returns the solver's own states with
         ``STATUS_OK`` for any solver success (the data set generator re-checks whole shards in
         one batched rollout with :func:`recheck` instead)
+    jit : evaluate the NLP with machine code compiled at the first call of the process (see
+        :func:`_build`)
 
     Returns
     -------
@@ -303,7 +311,7 @@ def solve_min_jerk(q: np.ndarray, solver: str = "fatrop", cfg: OCPConfig | None 
     if q.shape != (8,) or not np.isfinite(q).all():
         raise ValueError(f"q must be a finite (8,) array, got shape {q.shape}")
     par, x0, y0, th0 = _to_local(q)
-    S, meta = _build(cfg, solver)
+    S, meta = _build(cfg, solver, bool(jit))
     n = meta["n"]
     if warm_start is None:
         st, ctl = initial_guess(*par, cfg)

@@ -150,3 +150,18 @@ def test_bad_q_raises():
         solve_min_jerk(np.array([0, 0, 0, np.nan, 0, 1, 0, 0]))
     with pytest.raises(ValueError):
         solve_min_jerk(np.zeros(7))
+
+
+@pytest.mark.slow
+def test_jit_compiled_ocp_gives_the_virtual_machines_solutions():
+    """``jit=True`` (casadi's JIT through the C compiler) solves the same problems: the same status,
+    iterations and optimum as casadi's virtual machine (oracle), on sampled boundary conditions."""
+    from riskplan.primitives.domain import Domain
+
+    q = Domain().sample(12, np.random.default_rng(21))
+    for qi in q:
+        a = solve_min_jerk(qi, "fatrop")
+        b = solve_min_jerk(qi, "fatrop", jit=True)
+        assert a.status == b.status and a.iterations == b.iterations
+        if a.ok:
+            np.testing.assert_allclose(b.states, a.states, rtol=0, atol=1e-9)
