@@ -111,13 +111,13 @@ def compute_shard(spec: ShardSpec) -> dict:
     for i in range(n):
         r = solve_min_jerk(q[i], "fatrop", cfg, check=False, jit=spec.jit)
         if not r.ok and spec.fallback:
-            r2 = solve_min_jerk(q[i], "ipopt", cfg, check=False, jit=spec.jit)
+            r2 = solve_min_jerk(q[i], "ipopt", cfg, check=False)  # rare: not worth a compilation
             if r2.ok:
                 r = r2
         states[i], controls[i] = r.states, r.controls
         status[i], solver[i], iters[i] = r.status, SOLVERS.index(r.solver), r.iterations
         if xcheck[i] and r.ok:
-            r2 = solve_min_jerk(q[i], "ipopt", cfg, check=False, jit=spec.jit)
+            r2 = solve_min_jerk(q[i], "ipopt", cfg, check=False)
             xq.append(i)
             xerr.append(np.abs(r2.states - r.states).max() if r2.ok else np.inf)
     # batched re-check (sampled queries are in the ego frame, so par = q[:, 3:])
@@ -308,8 +308,9 @@ def generate(out: str | Path, count: int, workers: int = 2, shard_size: int = 20
         fresh local Ray instance); None uses a local process pool
     xcheck_fraction : share of solves re-solved with IPOPT as a cross-check
     fallback : re-solve fatrop failures with IPOPT
-    jit : compile the NLP's functions to machine code in every worker (about 10 s each, then 1.6x
-        faster solves; needs a C compiler); the data are the same problems and solver
+    jit : compile the fatrop NLP's functions to machine code in every worker (about 10 s once per
+        worker process, then 1.6x faster solves; needs a C compiler); the data are the same
+        problems and solver (the rare IPOPT re-solves stay in casadi's virtual machine)
 
     Returns
     -------
