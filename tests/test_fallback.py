@@ -170,3 +170,47 @@ def test_the_batched_family_equals_the_one_option_rule(tmp_path):
             x = rk4_step(x, np.array([a, vd]), sc.dt)
             x[2] = max(x[2], 0.0)
             np.testing.assert_allclose(traj.states[k + 1], x, atol=1e-9, err_msg=name)
+
+
+def test_acceptable_options_ranked_by_cost():
+    """choose_fallback with ``cost`` and ``p_accept``: among the clear options at or below the
+    threshold the cheapest wins (not the first near-zero probability); without an acceptable clear
+    option the lowest probability rule applies as before."""
+    opts = [(f"o{i}", None) for i in range(4)]
+    fc = np.array([-1, -1, 7, -1])
+    p = np.array([0.0, 0.004, 0.0, 0.02])
+    cost = np.array([50.0, 3.0, 1.0, 0.5])       # o2 is cheapest but touches the boundary, o3 too risky
+    idx, why = choose_fallback(opts, p, fc, cost=cost, p_accept=0.01)
+    assert idx == 1 and "lowest cost" in why
+    assert choose_fallback(opts, p, fc)[0] == 0  # default: the lowest probability, family order
+    idx, why = choose_fallback(opts, np.array([0.3, 0.2, 0.0, 0.5]), fc, cost=cost, p_accept=0.01)
+    assert idx == 1 and "lowest collision probability" in why
+
+
+def test_acceptable_by_cost_keeps_going_where_braking_is_not_needed(tmp_path):
+    """On an empty straight road every family option is at P = 0: by default the strongest braking
+    wins the tie; with ``acceptable_by_cost`` the option the planner's cost prefers (keeping the
+    reference speed) is taken, and it is itself at P = 0 and clear of the boundary."""
+    from synthetic import straight_road_scenario
+
+    from riskplan.planning.config import CostWeights
+    from riskplan.planning.cost import cost_terms
+
+    sc = load_scenario(straight_road_scenario(tmp_path / "s.xml", dynamic_obstacles=[]))
+    pred = build_predictor("ground-truth").predict(sc.obstacles, 0, 30, sc.dt)
+
+    def risk(x):
+        return trajectory_risk(x, pred, 0.1)[0]
+
+    def cost(x, p_x):
+        return cost_terms(x, sc.dt, sc.road, p_x, CostWeights())["total"]
+
+    base = risk_checked_fallback(sc.ego_initial, sc.road, sc.dt, 30, risk, lambda x: -1)
+    assert base.name.startswith("brake 8")
+    cfg = FallbackConfig(acceptable_by_cost=True)
+    out = risk_checked_fallback(sc.ego_initial, sc.road, sc.dt, 30, risk, lambda x: -1, config=cfg,
+                                cost_fn=cost, p_accept=0.01)
+    assert not out.name.startswith("brake") and out.p_coll == 0.0 and out.clear
+    family = fallback_family(sc.ego_initial, sc.road, sc.dt, 30, cfg)
+    costs = cost(np.stack([t.states for _, t in family]), np.zeros(len(family)))
+    assert out.name == family[int(np.argmin(costs))][0]

@@ -101,6 +101,11 @@ class FallbackConfig:
         manoeuvre replaces the selected candidate only if its collision probability is lower by
         more than this (ours: a hard brake that is barely safer invites a rear-end collision with
         traffic the prediction expects to keep its speed)
+    acceptable_by_cost : outside the degraded mode, where several options clear of the road
+        boundary are at or below the planner's P_coll,max, the one with the lowest planner cost
+        (the paper's table, its collision term included) wins instead of the lowest probability
+        (ours, off by default: the paper ranks acceptable candidates by cost; with the lowest
+        probability the strongest braking wins every tie near 0)
     """
 
     decels: tuple[float, ...] = (8.0, 5.0, 2.5)
@@ -110,6 +115,7 @@ class FallbackConfig:
     tie_tol: float = 1e-4
     late_contact_s: float = 1.0
     switch_margin: float = 0.02
+    acceptable_by_cost: bool = False
 
     def __post_init__(self) -> None:
         if not self.decels or min(self.decels) < 0 or self.lane_width <= 0 or self.primitives < 0 \
@@ -176,23 +182,34 @@ def fallback_family(ego: np.ndarray, road, dt: float, n_steps: int, config: Fall
 
 
 def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, first_contact: np.ndarray,
-                    tie_tol: float = 1e-4, late_contact: int = 0) -> tuple[int, str]:
+                    tie_tol: float = 1e-4, late_contact: int = 0, cost: np.ndarray | None = None,
+                    p_accept: float | None = None) -> tuple[int, str]:
     """Index of the safest option and why.
 
     Among the options clear of the road boundary (``first_contact < 0``, or at least
     ``late_contact`` > 0 steps ahead) the one with the lowest ``p_coll``; options within
     ``tie_tol`` of it are equally safe and the first in list order wins. Where every option
     touches the boundary earlier, the latest first contact wins (then the lowest probability).
+    Given ``cost`` and ``p_accept``, the clear options with ``p_coll <= p_accept`` are ranked by
+    ``cost`` instead (lowest wins), where there is at least one.
 
     Parameters
     ----------
     options : (name, trajectory) pairs
     p_coll : (K,) exact trajectory collision probabilities
     first_contact : (K,) first step touching the road boundary, -1 where clear
+    cost : (K,) planner cost of the options; p_accept : the acceptable probability (P_coll,max)
     """
     p = np.asarray(p_coll, dtype=float)
     fc = np.asarray(first_contact)
     clear = (fc < 0) | ((fc >= late_contact) if late_contact > 0 else False)
+    if cost is not None and p_accept is not None:
+        ok = clear & (p <= p_accept)
+        if ok.any():
+            c = np.where(ok, np.asarray(cost, dtype=float), np.inf)
+            idx = int(np.argmin(c))
+            return idx, (f"lowest cost of the {int(ok.sum())} options clear of the road boundary at or "
+                         f"below P_coll,max = {p_accept:g}")
     if clear.any():
         p_min = p[clear].min()
         idx = int(np.flatnonzero(clear & (p <= p_min + tie_tol))[0])
@@ -209,7 +226,7 @@ def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, f
 def risk_checked_fallback(ego: np.ndarray, road, dt: float, n_steps: int, risk_fn, contact_fn,
                           extra: list[tuple[str, Trajectory]] = (), config: FallbackConfig = FallbackConfig(),
                           params: VehicleParams = BMW_320I, first: tuple[str, Trajectory] | None = None,
-                          first_margin: float = 0.0) -> FallbackChoice:
+                          first_margin: float = 0.0, cost_fn=None, p_accept: float | None = None) -> FallbackChoice:
     """Build the family, evaluate it and choose (see :func:`choose_fallback`).
 
     Parameters
@@ -219,6 +236,8 @@ def risk_checked_fallback(ego: np.ndarray, road, dt: float, n_steps: int, risk_f
     extra : further (name, trajectory) options, after the braking ones (e.g. network primitives)
     first : an option placed before the family (the planner's own selected trajectory in its
         degraded mode); it wins unless another option is safer by more than ``first_margin``
+    cost_fn, p_accept : with ``config.acceptable_by_cost`` and no ``first``: (K, N + 1, 5) states
+        and (K,) probabilities -> (K,) planner cost, and P_coll,max (see :func:`choose_fallback`)
     """
     options = ([first] if first is not None else []) + fallback_family(ego, road, dt, n_steps, config, params) \
         + list(extra)
@@ -232,7 +251,10 @@ def risk_checked_fallback(ego: np.ndarray, road, dt: float, n_steps: int, risk_f
     if config.late_contact_s >= 0:
         late = int(np.ceil((float(ego[2]) / max(config.decels) + config.late_contact_s) / dt - 1e-9))
         late = late if late <= n_steps else 0
-    idx, why = choose_fallback(options, p_rank, fc, config.tie_tol, late)
+    cost = None
+    if config.acceptable_by_cost and first is None and cost_fn is not None and p_accept is not None:
+        cost = np.asarray(cost_fn(states, p), dtype=float)
+    idx, why = choose_fallback(options, p_rank, fc, config.tie_tol, late, cost, p_accept)
     name, traj = options[idx]
     n_touch = int((fc >= 0).sum())
     reason = f"{name} (P = {p[idx]:.2e}; {why}; {len(options)} options, {n_touch} touch the boundary)"

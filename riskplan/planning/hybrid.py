@@ -118,9 +118,15 @@ class HybridPlanner:
             return p_x if rank is None else self._discounted(p_x_steps, obs.dt)
 
         first = ("selected", selected) if selected is not None else None
+
+        def cost(x, p_x):  # the candidates' cost (the paper's table) of the options
+            return cost_terms(x, obs.dt, road, p_x, cfg.cost, p)["total"]
+
         choice = risk_checked_fallback(np.asarray(obs.ego, float), road, obs.dt, cfg.sampling.n_steps, risk,
                                        lambda x: self._fallback_contact(x, road), extra, cfg.fallback, p,
-                                       first=first, first_margin=cfg.fallback.switch_margin)
+                                       first=first, first_margin=cfg.fallback.switch_margin,
+                                       cost_fn=cost,
+                                       p_accept=cfg.sampling.p_coll_max if cfg.use_threshold and rank is None else None)
         if rank is not None:
             reason += f" (options ranked by the collision probability discounted over {cfg.degraded_tau:g} s)"
         counts["fallback_options"] = choice.n_options
@@ -552,6 +558,12 @@ def _hybrid_risk_refine():
     return HybridPlanner(HybridConfig(risk_refine=True), name="hybrid-risk-refine")
 
 
+def _hybrid_fallback_cost():
+    from riskplan.planning.fallback import FallbackConfig
+
+    return HybridPlanner(HybridConfig(fallback=FallbackConfig(acceptable_by_cost=True)), name="hybrid-fallback-cost")
+
+
 def _hybrid_rti():
     return HybridPlanner(HybridConfig(refine=RefineConfig(rti_first=True)), name="hybrid-rti")
 
@@ -572,3 +584,4 @@ register("hybrid-risk-refine", _hybrid_risk_refine)
 register("hybrid-domain-first", _hybrid_domain_first)  # opt-in (SamplingConfig.domain_first), to be measured
 register("hybrid-topup", _hybrid_topup)  # opt-in goal top-up (SamplingConfig.top_up), to be measured
 register("hybrid-rti", _hybrid_rti)  # opt-in: the first SQP step kept where within the limits (RefineConfig.rti_first)
+register("hybrid-fallback-cost", _hybrid_fallback_cost)  # opt-in: acceptable fallback options ranked by cost
