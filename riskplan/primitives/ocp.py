@@ -131,6 +131,20 @@ def _lat_acc(x, wheelbase):
     return x[2] * x[2] * ca.tan(x[3]) / wheelbase
 
 
+@lru_cache(maxsize=1)
+def _jit_dir() -> str:
+    """A private temporary folder for casadi's JIT sources and objects (removed at exit; by
+    default casadi writes them into the working directory and, with the solver alive until the
+    process ends, leaves them there)."""
+    import atexit
+    import shutil
+    import tempfile
+
+    path = tempfile.mkdtemp(prefix="riskplan-jit-")
+    atexit.register(shutil.rmtree, path, True)
+    return path
+
+
 @lru_cache(maxsize=8)
 def _build(cfg: OCPConfig, solver: str, jit: bool = False):
     """Build the casadi nlpsol for ``solver`` (cached per process). Returns (solver, meta).
@@ -215,7 +229,8 @@ def _build(cfg: OCPConfig, solver: str, jit: bool = False):
     else:
         raise ValueError(f"unknown solver {solver!r} (fatrop or ipopt)")
     if jit:
-        opts.update(jit=True, compiler="shell", jit_options={"flags": ["-O1"], "verbose": False})
+        opts.update(jit=True, compiler="shell",
+                    jit_options={"flags": ["-O1"], "verbose": False, "directory": _jit_dir()})
     S = ca.nlpsol("min_jerk", solver, nlp, opts)
     meta = dict(lbw=np.array(lbw), ubw=np.array(ubw), lbg=np.array(lbg), ubg=np.array(ubg),
                 nx=nx, nu=nu, n=n)

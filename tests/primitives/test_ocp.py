@@ -153,10 +153,13 @@ def test_bad_q_raises():
 
 
 @pytest.mark.slow
-def test_jit_compiled_ocp_gives_the_virtual_machines_solutions():
+def test_jit_compiled_ocp_gives_the_virtual_machines_solutions(tmp_path, monkeypatch):
     """``jit=True`` (casadi's JIT through the C compiler) solves the same problems: the same status,
-    iterations and optimum as casadi's virtual machine (oracle), on sampled boundary conditions."""
+    iterations and optimum as casadi's virtual machine (oracle), on sampled boundary conditions;
+    and it leaves no compiler files in the working directory."""
     from riskplan.primitives.domain import Domain
+
+    monkeypatch.chdir(tmp_path)
 
     q = Domain().sample(12, np.random.default_rng(21))
     for qi in q:
@@ -165,3 +168,4 @@ def test_jit_compiled_ocp_gives_the_virtual_machines_solutions():
         assert a.status == b.status and a.iterations == b.iterations
         if a.ok:
             np.testing.assert_allclose(b.states, a.states, rtol=0, atol=1e-9)
+    assert not list(tmp_path.iterdir())
