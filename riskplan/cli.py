@@ -117,6 +117,9 @@ def entry() -> None:
         code = 1
     finally:
         try:
+            from riskplan.runtime import run_cleanups
+
+            run_cleanups()
             sys.stdout.flush()
             sys.stderr.flush()
         finally:

@@ -6,7 +6,10 @@
   watchdog thread as a portable backup);
 * :class:`DirLock`: an exclusive ``fcntl.flock`` on a lock file in an output folder (the kernel
   releases it when its holder dies, so a lock left by a killed run is simply taken over);
-* :func:`writable_dir`: create an output folder and check it can be written, with one clear line.
+* :func:`writable_dir`: create an output folder and check it can be written, with one clear line;
+* :func:`private_tmpdir`: a temporary folder removed when the process ends, however it ends
+  normally: by interpreter exit (atexit), as a pool worker (multiprocessing finalizers) or through
+  ``os._exit`` after :func:`run_cleanups` (the console entry and the test session leave that way).
 """
 
 from __future__ import annotations
@@ -135,4 +138,33 @@ def writable_dir(path: str | Path, what: str = "output folder") -> Path:
         probe.unlink()
     except OSError as exc:
         raise ValueError(f"cannot write to the {what} {path}: {exc.strerror}") from None
+    return path
+
+
+_CLEANUPS: list = []
+
+
+def run_cleanups() -> None:
+    """Run the registered clean-ups now (once each); for callers that leave with ``os._exit``."""
+    while _CLEANUPS:
+        fn, args = _CLEANUPS.pop()
+        try:
+            fn(*args)
+        except Exception:  # noqa: BLE001 - a clean-up must not hide the exit status
+            pass
+
+
+def private_tmpdir(prefix: str) -> str:
+    """A new temporary folder, removed with its contents when the process ends (see the module
+    docstring); returns its path."""
+    import atexit
+    import shutil
+    import tempfile
+    from multiprocessing import util
+
+    path = tempfile.mkdtemp(prefix=prefix)
+    _CLEANUPS.append((shutil.rmtree, (path, True)))
+    atexit.register(shutil.rmtree, path, True)
+    # pool workers leave by os._exit, without atexit; their finalizers still run
+    util.Finalize(None, shutil.rmtree, args=(path, True), exitpriority=0)
     return path

@@ -30,6 +30,9 @@ def pytest_sessionfinish(session, exitstatus):
 def pytest_unconfigure(config):
     # The drivability checker's nanobind extension prints hundreds of "leaked instance" lines at
     # interpreter shutdown; leave right after pytest has written its summary, keeping its status.
+    from riskplan.runtime import run_cleanups
+
+    run_cleanups()  # temporary folders (os._exit skips atexit)
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(_EXIT_STATUS)

@@ -133,16 +133,12 @@ def _lat_acc(x, wheelbase):
 
 @lru_cache(maxsize=1)
 def _jit_dir() -> str:
-    """A private temporary folder for casadi's JIT sources and objects (removed at exit; by
-    default casadi writes them into the working directory and, with the solver alive until the
-    process ends, leaves them there)."""
-    import atexit
-    import shutil
-    import tempfile
+    """A private temporary folder for casadi's JIT sources and objects, removed when the process
+    ends (by default casadi writes them into the working directory and, with the solver alive until
+    the process ends, leaves them there)."""
+    from riskplan.runtime import private_tmpdir
 
-    path = tempfile.mkdtemp(prefix="riskplan-jit-")
-    atexit.register(shutil.rmtree, path, True)
-    return path
+    return private_tmpdir("riskplan-jit-")
 
 
 @lru_cache(maxsize=8)
@@ -229,9 +225,21 @@ def _build(cfg: OCPConfig, solver: str, jit: bool = False):
     else:
         raise ValueError(f"unknown solver {solver!r} (fatrop or ipopt)")
     if jit:
-        opts.update(jit=True, compiler="shell",
-                    jit_options={"flags": ["-O1"], "verbose": False, "directory": _jit_dir()})
-    S = ca.nlpsol("min_jerk", solver, nlp, opts)
+        import os
+
+        # casadi writes the generated source into the working directory and the objects where
+        # told; both go to a private folder that the process removes at exit (casadi's own
+        # clean-up is off: it would run after that and warn)
+        opts.update(jit=True, compiler="shell", jit_name="jit_min_jerk", jit_cleanup=False,
+                    jit_options={"flags": ["-O1"], "verbose": False, "directory": _jit_dir(), "cleanup": False})
+        cwd = os.getcwd()
+        os.chdir(_jit_dir())
+        try:
+            S = ca.nlpsol("min_jerk", solver, nlp, opts)
+        finally:
+            os.chdir(cwd)
+    else:
+        S = ca.nlpsol("min_jerk", solver, nlp, opts)
     meta = dict(lbw=np.array(lbw), ubw=np.array(ubw), lbg=np.array(lbg), ubg=np.array(ubg),
                 nx=nx, nu=nu, n=n)
     return S, meta
