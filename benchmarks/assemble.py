@@ -14,6 +14,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ORDER = [
     ("summary.md", "Summary"),
+    ("session17.md", "2026-12-22 (session 17): performance (issue 14): cost stage, refinement, data-set solves, "
+                     "planning cycle; fallback ranking A/B"),
     ("session16.md", "2026-12-22 (session 16): dev-600 under ground truth complete, three predictors side by side, "
                      "risk-aware refinement A/B"),
     ("session14.md", "2026-12-22 (session 14): dev-600 under constant velocity complete, ground truth begun, "
