@@ -210,14 +210,6 @@ class StageIO:
         for i in range(out.shape[0]):
             fn(a, dims, b, i, field, base + i * step)
 
-    def set_x(self, stage: int, value) -> None:
-        s = self._s
-        self._out_set(s.nlp_config, s.nlp_dims, s.nlp_out, stage, b"x", self._p(value))
-
-    def set_u(self, stage: int, value) -> None:
-        s = self._s
-        self._out_set(s.nlp_config, s.nlp_dims, s.nlp_out, stage, b"u", self._p(value))
-
     def set_yref(self, stage: int, value) -> None:
         s = self._s
         self._cost_set(s.nlp_config, s.nlp_dims, s.nlp_in, stage, b"yref", self._p(value))

@@ -39,7 +39,7 @@ def cost_terms(states: np.ndarray, dt: float, road, p_coll: np.ndarray, weights:
     frame = road_frame(road, states[:, 1:], np.array([(front, half), (front, -half), (rear, half), (rear, -half)]),
                        w.road_margin, stacked=True)
     wv = np.array([w.velocity, w.velocity_terminal, w.acceleration, w.jerk, w.path, w.path_terminal,
-                   w.orientation, w.orientation_terminal, w.road, 0.0, 0.0])
+                   w.orientation, w.orientation_terminal, w.road])
     out = np.empty((len(states), len(TERMS)))
     terms_kernel(np.ascontiguousarray(states), frame, float(dt), wv, float(params.a_max),
                  float(params.v_switch), float(params.jerk_max), out)

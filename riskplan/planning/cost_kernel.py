@@ -27,8 +27,8 @@ def terms_kernel(states: np.ndarray, frame: np.ndarray, dt: float, w: np.ndarray
     states : (C, N + 1, 5) [x, y, v, delta, theta] [m, m, m/s, rad, rad]
     frame : (5, C * N) ``road_frame``'s s, d, v_ref, heading, excess of ``states[:, 1:]``
     dt : step [s]
-    w : (11,) CostWeights velocity, velocity_terminal, acceleration, jerk, path, path_terminal,
-        orientation, orientation_terminal, road, unused, unused
+    w : (9,) CostWeights velocity, velocity_terminal, acceleration, jerk, path, path_terminal,
+        orientation, orientation_terminal, road
     a_max, v_switch, jerk_max : vehicle parameters [m/s^2, m/s, m/s^3]
     out : (C, 7) receives the columns of :data:`TERMS` (weighted; ``road_excess`` [m] unweighted)
     """

@@ -156,8 +156,7 @@ class RiskAwareRefiner:
         yref[:, :5] = ref_states[:n]
         yref_e = np.zeros(6)
         yref_e[:5] = ref_states[n]
-        for k in range(n):
-            io_.set_yref(k, yref[k])
+        io_.set_rows(b"yref", yref)
         io_.set_yref(n, yref_e)
         best, best_p, best_steps = None, np.inf, np.zeros(n)
         p_start = None
@@ -175,9 +174,8 @@ class RiskAwareRefiner:
             xs[1:, 5] = controls[:, 0]
             for k in range(n + 1):
                 s.set(k, "p", par[k])
-                io_.set_x(k, np.ascontiguousarray(xs[k]))
-                if k < n:
-                    io_.set_u(k, np.ascontiguousarray(controls[k]))
+            io_.set_rows(b"x", xs)
+            io_.set_rows(b"u", np.ascontiguousarray(controls))
             t0 = time.perf_counter()
             with quiet_c_stdout():
                 status = s.solve()

@@ -323,25 +323,23 @@ def _frame_kernel(states: np.ndarray, cos_th: np.ndarray, sin_th: np.ndarray, co
             else:
                 px = cx + (corners[q, 0] * c - corners[q, 1] * sn)
                 py = cy + (corners[q, 0] * sn + corners[q, 1] * c)
-                fx = (px - x0) * inv_g
-                fy = (py - y0) * inv_g
-                if fx >= 0.0 and fy >= 0.0 and fx < nx and fy < ny and safe[int(fy) * nx + int(fx)]:
-                    continue
+            # the three searches are written out (not helpers): inlined helpers ran slower here
             best = -1
-            if True:
-                fx = (px - x0) * inv_g
-                fy = (py - y0) * inv_g
-                if fx >= 0.0 and fy >= 0.0 and fx < nx and fy < ny:
-                    k = int(fy) * nx + int(fx)
-                    bd = np.inf
-                    for jj in range(start[k], start[k + 1]):
-                        v = items[jj]
-                        dx = px - xy[v, 0]
-                        dy = py - xy[v, 1]
-                        d2 = dx * dx + dy * dy
-                        if d2 < bd:
-                            bd = d2
-                            best = v
+            fx = (px - x0) * inv_g
+            fy = (py - y0) * inv_g
+            if fx >= 0.0 and fy >= 0.0 and fx < nx and fy < ny:
+                k = int(fy) * nx + int(fx)
+                if q >= 0 and safe[k]:
+                    continue
+                bd = np.inf
+                for jj in range(start[k], start[k + 1]):
+                    v = items[jj]
+                    dx = px - xy[v, 0]
+                    dy = py - xy[v, 1]
+                    d2 = dx * dx + dy * dy
+                    if d2 < bd:
+                        bd = d2
+                        best = v
             if best < 0:
                 fx = (px - cx0) * inv_gc
                 fy = (py - cy0) * inv_gc

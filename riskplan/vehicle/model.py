@@ -114,21 +114,19 @@ def _rollout_single(x0: np.ndarray, controls: np.ndarray, h: float, substeps: in
             k1x = v * math.cos(th)
             k1y = v * math.sin(th)
             k1t = v / wheelbase * math.tan(d)
-            v2 = v + 0.5 * h * a
-            d2 = d + 0.5 * h * vd
+            # stages 2 and 3 share the midpoint's v and delta (the controls are held), so their
+            # yaw rates are equal
+            vm = v + 0.5 * h * a
+            km = vm / wheelbase * math.tan(d + 0.5 * h * vd)
             t2 = th + 0.5 * h * k1t
-            k2x = v2 * math.cos(t2)
-            k2y = v2 * math.sin(t2)
-            k2t = v2 / wheelbase * math.tan(d2)
-            v3 = v + 0.5 * h * a
-            d3 = d + 0.5 * h * vd
-            t3 = th + 0.5 * h * k2t
-            k3x = v3 * math.cos(t3)
-            k3y = v3 * math.sin(t3)
-            k3t = v3 / wheelbase * math.tan(d3)
+            k2x = vm * math.cos(t2)
+            k2y = vm * math.sin(t2)
+            t3 = th + 0.5 * h * km
+            k3x = vm * math.cos(t3)
+            k3y = vm * math.sin(t3)
             v4 = v + h * a
             d4 = d + h * vd
-            t4 = th + h * k3t
+            t4 = th + h * km
             k4x = v4 * math.cos(t4)
             k4y = v4 * math.sin(t4)
             k4t = v4 / wheelbase * math.tan(d4)
@@ -136,7 +134,7 @@ def _rollout_single(x0: np.ndarray, controls: np.ndarray, h: float, substeps: in
             y += w * (k1y + 2 * k2y + 2 * k3y + k4y)
             v += w * (a + 2 * a + 2 * a + a)
             d += w * (vd + 2 * vd + 2 * vd + vd)
-            th += w * (k1t + 2 * k2t + 2 * k3t + k4t)
+            th += w * (k1t + 2 * km + 2 * km + k4t)
         out[k + 1, 0] = x
         out[k + 1, 1] = y
         out[k + 1, 2] = v
