@@ -3,26 +3,36 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from riskplan.geometry import wrap_angle
-from riskplan.vehicle.limits import available_acceleration
 from riskplan.vehicle.params import BMW_320I, VehicleParams
 
 
+@lru_cache(maxsize=256)
 def longitudinal_bounds(v0: float, horizon: float, params: VehicleParams = BMW_320I, dt: float = 0.01
                         ) -> tuple[float, float]:
     """Distances [m] covered in ``horizon`` [s] by full braking (to standstill) and by full
-    acceleration (a_max min(1, v_s / v), capped at v_max), from speed ``v0`` [m/s]."""
+    acceleration (a_max min(1, v_s / v), capped at v_max), from speed ``v0`` [m/s].
+
+    Trapezoidal integration at ``dt`` [s] in plain floats (the same arithmetic as
+    :func:`riskplan.vehicle.limits.available_acceleration` element by element; called three times
+    per planning cycle with the same speed (densification rounds): cached; numpy's per-call
+    overhead had cost ~4 ms a cycle).
+    """
     n = int(round(horizon / dt))
+    a_max, v_s, v_max = float(params.a_max), float(params.v_switch), float(params.v_max)
+    a_vs = a_max * v_s
     v_b = v_a = float(v0)
     d_b = d_a = 0.0
     for _ in range(n):
-        nb = max(v_b - params.a_max * dt, 0.0)
-        d_b += 0.5 * (v_b + nb) * dt
-        v_b = nb
-        na = min(v_a + float(available_acceleration(v_a, params)) * dt, params.v_max)
+        if v_b > 0.0:
+            nb = max(v_b - a_max * dt, 0.0)
+            d_b += 0.5 * (v_b + nb) * dt
+            v_b = nb
+        na = min(v_a + a_vs / max(v_a, v_s) * dt, v_max)
         d_a += 0.5 * (v_a + na) * dt
         v_a = na
     return d_b, d_a
