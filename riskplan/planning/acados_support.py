@@ -201,6 +201,25 @@ class StageIO:
         for i in range(rows.shape[0]):
             fn(a, dims, b, k0 + i, field, base + i * step)
 
+    def set_params(self, rows, k0: int = 0) -> None:
+        """Set the parameter vector of stage ``k0 + i`` to row ``i`` of ``rows``, a C-contiguous
+        float64 (n, n_p) array (the generated ``<model>_acados_update_params``, as ``set(k, "p", .)``)."""
+        from ctypes import c_int, c_void_p
+
+        s = self._s
+        if not hasattr(self, "_update_params"):
+            fn = getattr(s.shared_lib, f"{s.model_name}_acados_update_params")
+            fn.argtypes = [c_void_p, c_int, c_void_p, c_int]
+            fn.restype = c_int
+            self._update_params = fn
+        fn, cap = self._update_params, s.capsule
+        base = rows.ctypes.data
+        step = rows.strides[0]
+        n_p = rows.shape[1]
+        for i in range(rows.shape[0]):
+            if fn(cap, k0 + i, base + i * step, n_p) != 0:
+                raise RuntimeError(f"acados rejected the parameters of stage {k0 + i}")
+
     def get_rows(self, field: bytes, out) -> None:
         """Stage ``i``'s ``field`` into row ``i`` of ``out``, C-contiguous float64 (n, dim)."""
         s = self._s

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from riskplan.planning.acados_support import quiet_c_stdout
+from riskplan.planning.acados_support import StageIO, quiet_c_stdout
 from riskplan.planning.cost import cost_terms
 from riskplan.planning.fallback import braking_trajectory, risk_checked_fallback
 from riskplan.planning.refine import ELLIPSE_MAX, _combined_expr, _finish, apply_sqp_options, apply_vehicle_constraints
@@ -133,6 +133,7 @@ class MpcOnlyPlanner:
         apply_sqp_options(ocp.solver_options, n, config.dt, config.sqp_iterations)  # see RefineConfig.hessian
         with contextlib.redirect_stdout(io.StringIO()):
             self._solver = build_ocp_solver(ocp, repr((config, params, ELLIPSE_MAX, "mpc-only-v3")))
+        self._io = StageIO(self._solver)
         self._boundary = None
         self._last = None  # (time step, states, controls) of the last plan, for the warm start
 
@@ -202,16 +203,16 @@ class MpcOnlyPlanner:
             par[:, 6] = risk[:, 0]
             par[:, 7:9] = risk[:, 1:3]
             par[:, 9:11] = states[:, :2]
-            for k in range(n + 1):
-                s.set(k, "p", par[k])
-                s.set(k, "x", states[k])
-                if k < n:
-                    s.set(k, "u", controls[k])
+            io_ = self._io
+            io_.set_params(np.ascontiguousarray(par, dtype=float))
+            io_.set_rows(b"x", np.ascontiguousarray(states, dtype=float))
+            io_.set_rows(b"u", np.ascontiguousarray(controls[:n], dtype=float))
             tq = time.perf_counter()
             with quiet_c_stdout():
                 status = s.solve()
             solve_time += time.perf_counter() - tq
-            controls = np.array([s.get(k, "u") for k in range(n)])
+            controls = np.empty((n, 2))
+            io_.get_rows(b"u", controls)
             # only a converged SQP counts (an iteration-limit exit, status 2, does not)
             res = _finish(ego, controls, obs.dt, self.params, status == 0, f"acados status {status}", 0.0, 0)
             states = res.states
