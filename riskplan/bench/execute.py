@@ -77,22 +77,30 @@ def failure_row(job: Job, outcome: str, detail: str, wall_s: float = math.nan) -
     return row
 
 
-def _simulate(job: Job) -> dict:
+def _load(job: Job):
+    """The scenario of ``job`` (a :class:`~riskplan.scenario.Scenario`), or the cells of a row that says why not."""
+    from riskplan.config_io import load_settings_text
+    from riskplan.scenario import ScenarioError, load_scenario
+
+    settings = load_settings_text(job.settings)
+    try:
+        return load_scenario(job.scenario_path, config=settings.road_config())
+    except ScenarioError as exc:
+        return {"outcome": "invalid", "detail": f"scenario: {exc}"}
+    except Exception as exc:  # a loader bug, not the file's fault
+        return {"outcome": "error", "detail": f"scenario load raised {_reason(exc)}{_where(exc)}"}
+
+
+def _simulate(job: Job, scenario) -> dict:
+    """Build the planner and predictor of ``job``, drive ``scenario`` with them, measure the run."""
     from riskplan.config_io import load_settings_text
     from riskplan.metrics import run_metrics
     from riskplan.planning import build_planner
-    from riskplan.scenario import ScenarioError, load_scenario
     from riskplan.scenario.prediction import build_predictor
     from riskplan.sim import SimConfig, simulate
     from riskplan.vehicle.params import BMW_320I
 
     settings = load_settings_text(job.settings)
-    try:
-        scenario = load_scenario(job.scenario_path, config=settings.road_config())
-    except ScenarioError as exc:
-        return {"outcome": "invalid", "detail": f"scenario: {exc}"}
-    except Exception as exc:  # a loader bug, not the file's fault
-        return {"outcome": "error", "detail": f"scenario load raised {_reason(exc)}{_where(exc)}"}
     try:
         planner = settings.build_planner(job.planner) if job.settings else build_planner(job.planner)
     except Exception as exc:
@@ -123,19 +131,60 @@ def _simulate(job: Job) -> dict:
             "predict_prepare_s": m["predict_prepare_s"]}
 
 
-def run_job(job: Job) -> dict:
-    """Run ``job`` and return its results row (see :data:`riskplan.bench.table.COLUMNS`)."""
+def _timed(job: Job, work) -> tuple[dict, float]:
+    """``work()`` under the job's time limit, every failure turned into cells; returns (cells, seconds)."""
     t0 = time.perf_counter()
     try:
         with deadline(job.timeout_s):
-            cells = _simulate(job)
+            cells = work()
     except JobTimeout:
         cells = {"outcome": "timeout", "detail": f"job exceeded its {job.timeout_s:g} s limit"}
     except Exception as exc:
         cells = {"outcome": "error", "detail": f"harness raised {_reason(exc)}{_where(exc)}"}
+    return cells, time.perf_counter() - t0
+
+
+def _row(job: Job, cells: dict, wall_s: float) -> dict:
     row = base_row(job)
     row.update({"steps": 0, "plan_calls": 0, "fallbacks": 0})
     row.update(cells)
-    row["wall_s"] = time.perf_counter() - t0
+    row["wall_s"] = wall_s
     row["finished_at"] = datetime.now(UTC).isoformat(timespec="seconds")
     return row
+
+
+def _load_then_simulate(job: Job) -> dict:
+    scenario = _load(job)
+    return scenario if isinstance(scenario, dict) else _simulate(job, scenario)
+
+
+def run_job(job: Job) -> dict:
+    """Run ``job`` and return its results row (see :data:`riskplan.bench.table.COLUMNS`)."""
+    cells, wall_s = _timed(job, lambda: _load_then_simulate(job))
+    return _row(job, cells, wall_s)
+
+
+def run_group(jobs: tuple[Job, ...]) -> list[dict]:
+    """Run jobs of one scenario file (and one settings document) on one loaded scenario; one row each.
+
+    The scenario is read once (its XML, route, road boundary and collision checker: about a quarter of
+    a job's time) and shared by the planners: a run reads it and never changes it (the judge's only
+    state is a memo of time slices). Each job keeps its own time limit, starting with its own
+    planner; the load runs under the first job's limit, and its time is shared equally in the rows'
+    ``wall_s``. A scenario that cannot be loaded gives every job the same invalid / error / timeout row.
+    Rows come back in the order of ``jobs``.
+    """
+    if not jobs:
+        return []
+    first = jobs[0]
+    if any(j.scenario_path != first.scenario_path or j.settings != first.settings for j in jobs):
+        raise ValueError("a job group must share one scenario file and one settings document")
+    loaded, load_s = _timed(first, lambda: _load(first))
+    share = load_s / len(jobs)
+    if isinstance(loaded, dict):  # the load failed: the same reason for every planner
+        return [_row(j, dict(loaded), share) for j in jobs]
+    rows = []
+    for job in jobs:
+        cells, wall_s = _timed(job, lambda job=job: _simulate(job, loaded))
+        rows.append(_row(job, cells, wall_s + share))
+    return rows

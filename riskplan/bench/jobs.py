@@ -106,3 +106,21 @@ def make_jobs(files: list[Path], planners: list[str], replan_every: dict[str, in
     config_hash = config_hash or {}
     return [Job(str(f), p, predictor, int(replan_every.get(p, 1)), float(timeout_s), check_feasibility,
                 horizon_steps, config_hash.get(p, ""), **extra) for f in files for p in planners]
+
+
+def group_jobs(jobs: list[Job], size: int | None = None) -> list[tuple[Job, ...]]:
+    """Consecutive jobs of one scenario file and one settings document, as groups of at most ``size``.
+
+    The benchmark ships a group as one task (:func:`riskplan.bench.execute.run_group`), so that the
+    scenario is loaded once for all of its planners; ``make_jobs`` orders jobs scenario-major, so a
+    scenario's jobs are consecutive. ``size`` None: no limit.
+    """
+    groups: list[list[Job]] = []
+    for job in jobs:
+        last = groups[-1] if groups else None
+        if (last and last[0].scenario_path == job.scenario_path and last[0].settings == job.settings
+                and (size is None or len(last) < size)):
+            last.append(job)
+        else:
+            groups.append([job])
+    return [tuple(g) for g in groups]

@@ -4,7 +4,9 @@
 them (the pattern of nuplan-devkit's worker pool); the runner above never knows which one it has.
 Each backend keeps one task per worker in flight, so an interrupted run loses at most those, and
 it kills a task still running ``kill_after`` seconds after it started (the backstop for native code
-that ignores the job's own time limit), yielding a :class:`TaskKilled` error for it.
+that ignores the job's own time limit), yielding a :class:`TaskKilled` error for it. ``kill_after``
+is a number of seconds, None (never), or a function of the task's item giving its seconds (a task
+that runs several jobs gets the sum of their limits).
 """
 
 from __future__ import annotations
@@ -15,10 +17,17 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any, Protocol
 
 Result = tuple[Any, Any, BaseException | None]
+KillAfter = float | Callable[[Any], float | None] | None
+"""A task's kill limit [s]: a number, None (never), or a function of the task's item."""
 
 
 class TaskKilled(TimeoutError):
     """A task that ran past the pool's ``kill_after`` limit and was killed."""
+
+
+def _limit(kill_after, item) -> float | None:
+    """``kill_after`` for ``item`` [s] (None: no limit)."""
+    return kill_after(item) if callable(kill_after) else kill_after
 
 
 class WorkerPool(Protocol):
@@ -38,7 +47,7 @@ class SequentialPool:
     name = "sequential"
     workers = 1
 
-    def __init__(self, kill_after: float | None = None) -> None:
+    def __init__(self, kill_after: KillAfter = None) -> None:
         self.kill_after = kill_after
 
     def imap_unordered(self, fn, items):
@@ -53,7 +62,7 @@ class SequentialPool:
 
 
 class ProcessPool:
-    """A local ``concurrent.futures`` process pool, one task per job.
+    """A local ``concurrent.futures`` process pool (the benchmark runs one task per scenario).
 
     Workers are started with ``spawn`` by default: forked workers deadlocked in the route
     planner's multi-threaded C++ (commonroad-clcs) whose thread pool does not survive a fork.
@@ -69,7 +78,7 @@ class ProcessPool:
 
     name = "process"
 
-    def __init__(self, workers: int, kill_after: float | None = None, start_method: str = "spawn") -> None:
+    def __init__(self, workers: int, kill_after: KillAfter = None, start_method: str = "spawn") -> None:
         self.workers = max(int(workers), 1)
         self.kill_after = kill_after
         self.start_method = start_method
@@ -122,7 +131,8 @@ class ProcessPool:
                 except Exception as exc:
                     yield item, None, exc
             now = time.monotonic()
-            overdue = [f for f, (_, _, t0) in in_flight.items() if self.kill_after and now - t0 > self.kill_after]
+            overdue = [f for f, (it, _, t0) in in_flight.items()
+                       if _limit(self.kill_after, it) and now - t0 > _limit(self.kill_after, it)]
             if overdue:
                 for fut in overdue:
                     item, _, t0 = in_flight.pop(fut)
@@ -161,7 +171,7 @@ class RayPool:
 
     name = "ray"
 
-    def __init__(self, address: str, workers: int | None = None, kill_after: float | None = None) -> None:
+    def __init__(self, address: str, workers: int | None = None, kill_after: KillAfter = None) -> None:
         import ray
 
         self._ray = ray
@@ -194,7 +204,7 @@ class RayPool:
                     yield item, None, exc
             now = time.monotonic()
             for ref, (item, t0) in list(in_flight.items()):
-                if self.kill_after and now - t0 > self.kill_after:
+                if _limit(self.kill_after, item) and now - t0 > _limit(self.kill_after, item):
                     in_flight.pop(ref)
                     ray.cancel(ref, force=True)
                     yield item, None, TaskKilled(f"killed after {now - t0:.0f} s")
@@ -206,8 +216,8 @@ class RayPool:
 
 
 def make_pool(workers: int | None = None, ray_address: str | None = None,
-              kill_after: float | None = None, start_method: str = "spawn") -> WorkerPool:
-    """The backend for ``--workers N`` (0: in-process) or ``--ray ADDRESS``; ``kill_after`` [s] or None."""
+              kill_after: KillAfter = None, start_method: str = "spawn") -> WorkerPool:
+    """The backend for ``--workers N`` (0: in-process) or ``--ray ADDRESS``; ``kill_after``: :data:`KillAfter`."""
     if ray_address is not None:
         return RayPool(ray_address, workers, kill_after)
     if workers is None:

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
-from riskplan.bench.execute import failure_row, run_job
-from riskplan.bench.jobs import discover_scenarios, make_jobs
+from riskplan.bench.execute import failure_row, run_group, run_job
+from riskplan.bench.jobs import discover_scenarios, group_jobs, make_jobs
 from riskplan.bench.pool import TaskKilled, make_pool
 from riskplan.bench.table import HARNESS_OUTCOMES, ResultsTable
 
@@ -224,8 +224,12 @@ def _run_locked(config: BenchConfig, files: list, out: Path, lock) -> BenchSumma
     todo = [j for j in jobs if j.key not in finished]
     summary = BenchSummary(total=len(jobs), skipped=len(jobs) - len(todo), table=str(table.path))
 
-    # backstop past the job's own limit, for native code that never returns to Python
-    kill_after = config.timeout_s + config.kill_grace_s if config.timeout_s else None
+    # backstop past the jobs' own limits, for native code that never returns to Python: a task runs the
+    # jobs of one scenario (loaded once), so its backstop is the sum of their limits plus the grace
+    def kill_after(item):
+        jobs_ = item if isinstance(item, tuple) else (item,)
+        return len(jobs_) * config.timeout_s + config.kill_grace_s if config.timeout_s else None
+
     pool = make_pool(config.workers, config.ray_address, kill_after, config.start_method)
     _write_config(out, {
         "started_at": datetime.now(UTC).isoformat(timespec="seconds"), "version": __version__,
@@ -240,21 +244,35 @@ def _run_locked(config: BenchConfig, files: list, out: Path, lock) -> BenchSumma
         bar = tqdm(total=len(jobs), initial=summary.skipped, unit="job", desc="bench", dynamic_ncols=True,
                    file=sys.stderr)
     t0 = time.perf_counter()
+
+    def record(row: dict) -> None:
+        table.append(row)
+        summary.ran += 1
+        summary.outcomes[row["outcome"]] += 1
+        summary.failures += row["outcome"] in FAILURES
+        if bar is not None:
+            bar.set_postfix(failures=summary.failures, last=row["outcome"], refresh=False)
+            bar.update(1)
+
+    def failed(job, exc) -> dict:
+        if isinstance(exc, TaskKilled):
+            return failure_row(job, "timeout", f"job exceeded its {config.timeout_s:g} s limit inside native code; "
+                                               f"{exc}")
+        first = (str(exc).splitlines() or [""])[0]
+        return failure_row(job, "error", f"worker failed: {type(exc).__name__}: {first}")
+
     try:
-        for job, row, exc in pool.imap_unordered(run_job, todo):
-            if isinstance(exc, TaskKilled):
-                row = failure_row(job, "timeout", f"job exceeded its {config.timeout_s:g} s limit inside native "
-                                                  f"code; {exc}")
-            elif exc is not None:
-                first = (str(exc).splitlines() or [""])[0]
-                row = failure_row(job, "error", f"worker failed: {type(exc).__name__}: {first}")
-            table.append(row)
-            summary.ran += 1
-            summary.outcomes[row["outcome"]] += 1
-            summary.failures += row["outcome"] in FAILURES
-            if bar is not None:
-                bar.set_postfix(failures=summary.failures, last=row["outcome"], refresh=False)
-                bar.update(1)
+        # one task per scenario; a task that failed as a whole (a worker that died, a task killed in
+        # native code) has written nothing: its jobs run again one by one, so each gets its own row
+        alone = []
+        for group, rows, exc in pool.imap_unordered(run_group, group_jobs(todo)):
+            if exc is not None and len(group) > 1:
+                alone.extend(group)
+                continue
+            for row in rows if exc is None else [failed(group[0], exc)]:
+                record(row)
+        for job, row, exc in pool.imap_unordered(run_job, alone) if alone else ():
+            record(row if exc is None else failed(job, exc))
     finally:
         summary.wall_s = time.perf_counter() - t0
         pool.close()

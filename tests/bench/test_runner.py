@@ -275,3 +275,56 @@ def test_a_list_keeps_its_order_and_limit_takes_its_first_files(tmp_path):
     assert [p.name for p in discover_scenarios(folder, lst)] == ["C.xml", "A.xml", "B.xml"]
     assert [p.name for p in discover_scenarios(folder, lst, limit=2)] == ["C.xml", "A.xml"]
     assert [p.name for p in discover_scenarios(folder)] == ["A.xml", "B.xml", "C.xml"]
+
+
+def test_group_jobs_keeps_order_and_splits_at_a_new_scenario_settings_or_size():
+    from riskplan.bench.jobs import Job, group_jobs
+
+    a, b = "/x/A.xml", "/x/B.xml"
+    jobs = [Job(a, "p"), Job(a, "q"), Job(b, "p"), Job(b, "q", settings="sim: {}"), Job(a, "r")]
+    groups = group_jobs(jobs)
+    assert [[j.planner for j in g] for g in groups] == [["p", "q"], ["p"], ["q"], ["r"]]
+    assert [j for g in groups for j in g] == jobs
+    assert [len(g) for g in group_jobs(jobs[:2] * 3, size=4)] == [4, 2]
+    assert group_jobs([]) == []
+
+
+# what a run computes (timings, the worker and the clock aside)
+_SAME = ("outcome", "detail", "steps", "feasible", "feasibility_detail", "plan_calls", "min_obstacle_distance",
+         "obstacle_cost", "steering_rate", "long_jerk", "fallbacks", "at_fault", "cr_valid", "cr_detail", "cr_cost")
+
+
+def test_a_scenario_loaded_once_for_its_planners_gives_the_rows_of_separate_loads(smoke_files, monkeypatch):
+    """run_group shares one loaded scenario among the planners: each row equals run_job's (its own load),
+    and the file is read once."""
+    import riskplan.scenario as scenario_module
+    from riskplan.bench.execute import run_group, run_job
+    from riskplan.bench.jobs import Job
+
+    path = str(next(f for f in smoke_files if f.name == FAST))
+    jobs = tuple(Job(path, p, timeout_s=300.0) for p in ("hybrid", "mpc-only", "hybrid"))
+    alone = [run_job(j) for j in jobs]
+    loads = []
+    real = scenario_module.load_scenario
+    monkeypatch.setattr(scenario_module, "load_scenario", lambda *a, **k: loads.append(a[0]) or real(*a, **k))
+    grouped = run_group(jobs)
+    assert loads == [path]
+    assert [r["planner"] for r in grouped] == ["hybrid", "mpc-only", "hybrid"]
+    for one, shared in zip(alone, grouped, strict=True):
+        assert one["outcome"] in ("success", "collision", "time_limit"), one
+        assert {c: one.get(c) for c in _SAME} == {c: shared.get(c) for c in _SAME}
+    # the load's time is shared: every row carries part of it
+    assert all(r["wall_s"] > 0 for r in grouped)
+
+
+def test_a_group_whose_scenario_fails_to_load_gives_every_planner_the_reason(tmp_path):
+    from riskplan.bench.execute import run_group
+    from riskplan.bench.jobs import Job
+
+    bad = tmp_path / "AAA_Broken-1_1_T-1.xml"
+    bad.write_text("<commonRoad><this is not xml")
+    rows = run_group((Job(str(bad), "hybrid"), Job(str(bad), "mpc-only")))
+    assert [r["planner"] for r in rows] == ["hybrid", "mpc-only"]
+    assert all(r["outcome"] == "invalid" and r["detail"].startswith("scenario:") for r in rows)
+    with pytest.raises(ValueError, match="one scenario file"):
+        run_group((Job(str(bad), "hybrid"), Job(str(tmp_path / "other.xml"), "hybrid")))
