@@ -260,3 +260,23 @@ def test_official_check_names_maps_it_cannot_judge_and_returns(tmp_path):
     assert chk.valid is None and "cyclic lanelet adjacency" in chk.detail
     assert chk.checks["feasible"] is True and chk.checks["no_obstacle_collision"] is True
     assert chk.checks["no_boundary_collision"] is None
+
+
+def test_the_route_planners_debug_figure_is_not_drawn_while_loading():
+    """commonroad-route-planner draws (and never closes) a figure of every candidate route when none is well
+    oriented: within the loader's context that call draws nothing, is counted (the scenario gets a note), and
+    the route planner's own function is back afterwards."""
+    import commonroad_route_planner.reference_path_planner as rpp
+    import matplotlib.pyplot as plt
+
+    from riskplan.scenario.commonroad_io import _route_debug_figures_off
+
+    original = rpp.debug_visualize
+    figures = len(plt.get_fignums())
+    with _route_debug_figures_off() as calls:
+        assert rpp.debug_visualize is not original
+        rpp.debug_visualize([], None)
+        rpp.debug_visualize([], None, size_x=5.0)
+    assert calls == [1, 1]
+    assert len(plt.get_fignums()) == figures
+    assert rpp.debug_visualize is original

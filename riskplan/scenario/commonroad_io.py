@@ -8,6 +8,7 @@ import math
 import os
 import warnings
 import xml.etree.ElementTree as ET
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -423,7 +424,11 @@ def load_scenario(source, params: VehicleParams = BMW_320I, config: RoadConfig =
     notes = _drop_ego_copies(cr_scenario, init, params)
     goal = _goal(pp)
     max_steps = int(math.ceil(config.time_limit_factor * max(goal.time_max, 1)))
-    road = _road(cr_scenario, pp, goal, params, config, path)
+    with _route_debug_figures_off() as unoriented:
+        road = _road(cr_scenario, pp, goal, params, config, path)
+    if unoriented:
+        notes.append("route planner: no candidate route is well oriented to the goal; the first (fewest lane "
+                     "changes, shortest) was taken")
     road.grid_index()  # the projection grid is built at load time, not in the first planning cycle
     obstacles = _obstacles(cr_scenario, max_steps + 64)
     b = params.rear_axle_to_center
@@ -535,6 +540,23 @@ def _corridor(net, route_ids: list[int]) -> set[int]:
             if nb is not None and nb not in out:
                 todo.append(nb)
     return out
+
+
+@contextmanager
+def _route_debug_figures_off():
+    """commonroad-route-planner draws a matplotlib figure of every candidate route when none is well
+    oriented (``debug_visualize``: about 1 s a scenario, and the figure is never closed, so a worker
+    that loads many such scenarios keeps them all); nothing would show it here. Within this context
+    it draws nothing; the context's list gets one entry a time it was asked to."""
+    import commonroad_route_planner.reference_path_planner as rpp
+
+    calls: list[int] = []
+    saved = rpp.debug_visualize
+    rpp.debug_visualize = lambda *args, **kwargs: calls.append(1)
+    try:
+        yield calls
+    finally:
+        rpp.debug_visualize = saved
 
 
 def _road(cr_scenario, pp, goal: Goal, params: VehicleParams, cfg: RoadConfig, path: str) -> RoadModel:
