@@ -205,23 +205,32 @@ class FrenetixPlanner:
         return clip(self._goal_v) if self._goal_v is not None else v
 
     def _predictions_for_cpp(self, pred: Predictions) -> dict:
+        """The predictions as Frenetix's ``PredictedObject`` s: per obstacle and step the mean position (far
+        away where the obstacle does not exist), the heading as a quaternion and the 2-D covariance in a 6x6.
+
+        The arrays are built for all obstacles and steps at once (the sines in ``math``, as before, so the
+        values are bit for bit those of a per-element build); only the C++ objects are made one by one.
+        """
         import frenetix
 
+        m, n = pred.n_obstacles, pred.n_steps
+        if m == 0:
+            return {}
+        pos = np.zeros((m, n, 3))
+        far = np.stack([_FAR + 100.0 * np.arange(m), np.full(m, _FAR)], -1)  # (M, 2)
+        pos[..., :2] = np.where(pred.valid[:, :n, None], pred.xy[:, :n], far[:, None, :])
+        half = (0.5 * pred.heading[:, :n].astype(float)).ravel().tolist()
+        quat = np.zeros((m, n, 4))
+        quat[..., 2] = np.array([math.sin(h) for h in half]).reshape(m, n)
+        quat[..., 3] = np.array([math.cos(h) for h in half]).reshape(m, n)
+        cov = np.zeros((m, n, 6, 6))
+        cov[..., :2, :2] = pred.cov[:, :n]
+        pose = frenetix.PoseWithCovariance
         out = {}
-        for j in range(pred.n_obstacles):
-            path = []
-            for k in range(pred.n_steps):
-                if pred.valid[j, k]:
-                    pos = np.array([pred.xy[j, k, 0], pred.xy[j, k, 1], 0.0])
-                else:
-                    pos = np.array([_FAR + 100.0 * j, _FAR, 0.0])
-                half = 0.5 * float(pred.heading[j, k])
-                quat = np.array([0.0, 0.0, math.sin(half), math.cos(half)])
-                cov = np.zeros((6, 6), order="F")
-                cov[:2, :2] = pred.cov[j, k]
-                path.append(frenetix.PoseWithCovariance(pos, quat, cov))
-            out[int(pred.ids[j])] = frenetix.PredictedObject(int(pred.ids[j]), path, float(pred.size[j, 0]),
-                                                             float(pred.size[j, 1]))
+        for j in range(m):
+            path = [pose(pos[j, k], quat[j, k], cov[j, k]) for k in range(n)]
+            oid = int(pred.ids[j])
+            out[oid] = frenetix.PredictedObject(oid, path, float(pred.size[j, 0]), float(pred.size[j, 1]))
         return out
 
     def _candidate(self, sample, ego_theta: float) -> _Candidate | None:
@@ -238,6 +247,27 @@ class FrenetixPlanner:
         theta = np.unwrap(theta)
         theta = theta + (ego_theta + wrap_angle(theta[0] - ego_theta) - theta[0])
         return _Candidate(sample, np.stack([x, y], -1), theta, v, kappa)
+
+    def _candidates(self, samples: list, ego_theta: float) -> list[_Candidate]:
+        """:meth:`_candidate` of each sample, in order, those that give none left out: the arrays of
+        all samples checked and unwrapped at once (the same arithmetic, the same values)."""
+        n = self.config.n_steps + 1
+        kept, rows = [], []
+        for sample in samples:
+            c = sample.cartesian
+            arrays = (c.x, c.y, c.theta, c.v, c.kappa)
+            if min(len(q) for q in arrays) < n:
+                continue
+            kept.append(sample)
+            rows.append([np.asarray(q, float)[:n] for q in arrays])
+        if not rows:
+            return []
+        a = np.array(rows, dtype=float)  # (C, 5, N + 1): x, y, theta, v, kappa
+        finite = np.isfinite(a).all(axis=(1, 2))
+        theta = np.unwrap(a[:, 2], axis=-1)
+        theta = theta + (ego_theta + wrap_angle(theta[:, 0] - ego_theta) - theta[:, 0])[:, None]
+        xy = np.ascontiguousarray(a[:, :2].transpose(0, 2, 1))  # (C, N + 1, 2)
+        return [_Candidate(kept[i], xy[i], theta[i], a[i, 3], a[i, 4]) for i in np.flatnonzero(finite)]
 
     def _checked_obstacles(self, pred: Predictions) -> np.ndarray:
         """(M,) True for the obstacles in the hard collision check: speed now (from the first two predicted
@@ -351,7 +381,7 @@ class FrenetixPlanner:
         feasible = [s for s in ranked if s.feasible]
         chosen, rejected, status, is_fallback = None, 0, "ok", False
         for i in range(0, len(feasible), cfg.collision_chunk):
-            cands = [c for c in (self._candidate(s, theta) for s in feasible[i:i + cfg.collision_chunk]) if c]
+            cands = self._candidates(feasible[i:i + cfg.collision_chunk], theta)
             if not cands:
                 continue
             ok = self._collision_free(cands, pred, ego)

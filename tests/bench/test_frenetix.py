@@ -133,3 +133,67 @@ def test_candidates_touching_the_road_boundary_are_skipped(tmp_path):
     unchecked.config = dataclasses.replace(unchecked.config, check_road_boundary=False)
     unchecked.reset(sc)
     np.testing.assert_allclose(unchecked.plan(obs).trajectory.states, free.trajectory.states)
+
+
+def _reference_predictions(pred):
+    """The per-obstacle, per-step build of the C++ predictions (the adapter's former loop): the oracle."""
+    import math
+
+    import frenetix
+
+    from riskplan.planning.frenetix_planner import _FAR
+
+    out = {}
+    for j in range(pred.n_obstacles):
+        path = []
+        for k in range(pred.n_steps):
+            pos = (np.array([pred.xy[j, k, 0], pred.xy[j, k, 1], 0.0]) if pred.valid[j, k]
+                   else np.array([_FAR + 100.0 * j, _FAR, 0.0]))
+            half = 0.5 * float(pred.heading[j, k])
+            cov = np.zeros((6, 6), order="F")
+            cov[:2, :2] = pred.cov[j, k]
+            path.append(frenetix.PoseWithCovariance(pos, np.array([0.0, 0.0, math.sin(half), math.cos(half)]), cov))
+        out[int(pred.ids[j])] = frenetix.PredictedObject(int(pred.ids[j]), path, float(pred.size[j, 0]),
+                                                         float(pred.size[j, 1]))
+    return out
+
+
+@pytest.mark.parametrize("predictor", ["ground-truth", "constant-velocity"])
+def test_predictions_for_the_core_are_bit_for_bit_the_per_element_build(smoke_files, predictor):
+    sc = load_scenario(next(f for f in smoke_files if f.name == "DEU_IV21-3_1_T-1.xml"))
+    planner = build_planner("frenetix")
+    planner.reset(sc)
+    import dataclasses
+
+    pred = build_predictor(predictor).predict(sc.obstacles, 20, 30, sc.dt)
+    valid = pred.valid.copy()
+    valid[0, 7:] = False  # an obstacle that is gone after a few steps
+    pred = dataclasses.replace(pred, valid=valid)
+    ours, ref = planner._predictions_for_cpp(pred), _reference_predictions(pred)
+    assert list(ours) == list(ref) and len(ours) == pred.n_obstacles
+    for oid, obj in ref.items():
+        got = ours[oid]
+        assert (got.object_id, got.length, got.width) == (obj.object_id, obj.length, obj.width)
+        assert len(got.predictedPath) == len(obj.predictedPath) == pred.n_steps
+        for a, b in zip(got.predictedPath, obj.predictedPath, strict=True):
+            for field in ("position", "orientation", "covariance"):
+                assert np.array_equal(np.asarray(getattr(a, field)), np.asarray(getattr(b, field))), field
+
+
+def test_candidates_in_batch_are_those_of_one_by_one(smoke_files):
+    sc = load_scenario(next(f for f in smoke_files if f.name == "DEU_IV21-3_1_T-1.xml"))
+    planner = build_planner("frenetix")
+    planner.reset(sc)
+    pred = build_predictor("ground-truth").predict(sc.obstacles, 0, 30, sc.dt)
+    planner.plan(Observation(0, sc.ego_initial.copy(), pred, sc.road, sc.dt))
+    samples = list(planner._handler.get_sorted_trajectories())
+    assert len(samples) == 800
+    theta = float(sc.ego_initial[4]) + 2 * np.pi  # an ego heading a turn away: the offset is applied
+    one = [c for c in (planner._candidate(s, theta) for s in samples) if c is not None]
+    batch = planner._candidates(samples, theta)
+    assert len(one) == len(batch) > 0
+    for a, b in zip(one, batch, strict=True):
+        assert a.sample is b.sample
+        for field in ("xy", "theta", "v", "kappa"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    assert planner._candidates([], theta) == []
