@@ -262,21 +262,27 @@ def test_official_check_names_maps_it_cannot_judge_and_returns(tmp_path):
     assert chk.checks["no_boundary_collision"] is None
 
 
-def test_the_route_planners_debug_figure_is_not_drawn_while_loading():
+def test_the_route_planner_draws_nothing_and_prints_nothing_while_loading(capsys):
     """commonroad-route-planner draws (and never closes) a figure of every candidate route when none is well
-    oriented: within the loader's context that call draws nothing, is counted (the scenario gets a note), and
-    the route planner's own function is back afterwards."""
+    oriented, and logs through handler-less loggers (Python's last resort prints them on stderr): within the
+    loader's context nothing is drawn or printed, the messages are collected (the scenario's notes), and the
+    route planner's function and logging's last resort are back afterwards."""
+    import logging
+
     import commonroad_route_planner.reference_path_planner as rpp
     import matplotlib.pyplot as plt
 
-    from riskplan.scenario.commonroad_io import _route_debug_figures_off
+    from riskplan.scenario.commonroad_io import _quiet_route_planner
 
-    original = rpp.debug_visualize
+    original, last = rpp.debug_visualize, logging.lastResort
     figures = len(plt.get_fignums())
-    with _route_debug_figures_off() as calls:
+    with _quiet_route_planner() as said:
         assert rpp.debug_visualize is not original
         rpp.debug_visualize([], None)
-        rpp.debug_visualize([], None, size_x=5.0)
-    assert calls == [1, 1]
+        logging.Logger(name=rpp.__name__, level=logging.DEBUG).error("could not find a well oriented route")
+    assert said == ["debug figure", "could not find a well oriented route"]
     assert len(plt.get_fignums()) == figures
-    assert rpp.debug_visualize is original
+    assert capsys.readouterr().err == ""
+    assert rpp.debug_visualize is original and logging.lastResort is last
+    logging.Logger(name="riskplan-test").error("printed again")  # the last resort prints as before
+    assert "printed again" in capsys.readouterr().err

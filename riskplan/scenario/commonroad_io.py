@@ -4,6 +4,7 @@ planner, clcs). It turns a CommonRoad XML file into the project's own :class:`Sc
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import warnings
@@ -424,11 +425,9 @@ def load_scenario(source, params: VehicleParams = BMW_320I, config: RoadConfig =
     notes = _drop_ego_copies(cr_scenario, init, params)
     goal = _goal(pp)
     max_steps = int(math.ceil(config.time_limit_factor * max(goal.time_max, 1)))
-    with _route_debug_figures_off() as unoriented:
+    with _quiet_route_planner() as said:
         road = _road(cr_scenario, pp, goal, params, config, path)
-    if unoriented:
-        notes.append("route planner: no candidate route is well oriented to the goal; the first (fewest lane "
-                     "changes, shortest) was taken")
+    notes.extend(f"route planner: {m}" for m in dict.fromkeys(said) if m != "debug figure")
     road.grid_index()  # the projection grid is built at load time, not in the first planning cycle
     obstacles = _obstacles(cr_scenario, max_steps + 64)
     b = params.rear_axle_to_center
@@ -542,21 +541,39 @@ def _corridor(net, route_ids: list[int]) -> set[int]:
     return out
 
 
+class _Collect(logging.Handler):
+    """Keeps the messages of loggers without a handler of their own (in place of logging.lastResort)."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages.append(record.getMessage())
+
+
 @contextmanager
-def _route_debug_figures_off():
-    """commonroad-route-planner draws a matplotlib figure of every candidate route when none is well
+def _quiet_route_planner():
+    """The route planner as a library call: no figures, no stderr.
+
+    commonroad-route-planner draws a matplotlib figure of every candidate route when none is well
     oriented (``debug_visualize``: about 1 s a scenario, and the figure is never closed, so a worker
-    that loads many such scenarios keeps them all); nothing would show it here. Within this context
-    it draws nothing; the context's list gets one entry a time it was asked to."""
+    that loads many such scenarios keeps them all), and its loggers have no handlers, so Python's
+    last-resort handler prints their warnings on stderr (a benchmark's progress output then carries
+    them without the scenario's name). Within this context nothing is drawn and such messages are
+    collected in the list the context yields (as ``"debug figure"`` for a figure it would have drawn),
+    for the scenario's notes.
+    """
     import commonroad_route_planner.reference_path_planner as rpp
 
-    calls: list[int] = []
-    saved = rpp.debug_visualize
-    rpp.debug_visualize = lambda *args, **kwargs: calls.append(1)
+    collect = _Collect()
+    saved_draw, saved_last = rpp.debug_visualize, logging.lastResort
+    rpp.debug_visualize = lambda *args, **kwargs: collect.messages.append("debug figure")
+    logging.lastResort = collect
     try:
-        yield calls
+        yield collect.messages
     finally:
-        rpp.debug_visualize = saved
+        rpp.debug_visualize, logging.lastResort = saved_draw, saved_last
 
 
 def _road(cr_scenario, pp, goal: Goal, params: VehicleParams, cfg: RoadConfig, path: str) -> RoadModel:
