@@ -88,6 +88,10 @@ def main(argv: list[str] | None = None) -> int:
     planners = [p.strip() for p in args.planners.split(",") if p.strip()]
     machine_before = describe()
     rows: dict[str, list[dict]] = {p: [] for p in planners}
+    try:  # untimed: imports, numba's cache, the solvers' first builds (a bench worker pays them once)
+        measure(files[0], planners, args.predictor)
+    except Exception:
+        pass
     t_all = time.perf_counter()
     for i, f in enumerate(files, 1):
         try:
@@ -103,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     n = len(rows[planners[0]])
     lines = [f"`{' '.join(['benchmarks/bench_throughput.py'] + (argv if argv is not None else sys.argv[1:]))}`", "",
              f"Machine: {machine_before} (at the start); {describe()} (at the end). {n} scenarios x "
-             f"{len(planners)} planners, predictor {args.predictor}, one process, {wall:.0f} s.", "",
+             f"{len(planners)} planners, predictor {args.predictor}, one process, {wall:.0f} s (after an untimed "
+             "warm-up on the first scenario).", "",
              "Mean seconds per job (load: the scenario's load divided among its planners):", "",
              "| planner | jobs | steps | " + " | ".join(STAGES) + " | total | plan share |",
              "|---|---:|---:|" + "---:|" * (len(STAGES) + 2)]
