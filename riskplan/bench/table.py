@@ -28,7 +28,9 @@ own verdict (``valid_solution``: goal reached, no collision, feasible) true / fa
 ``cr_cost`` the CommonRoad benchmark cost of ``cost_function``. ``at_fault`` is true / false
 for collisions (riskplan.metrics.at_fault), empty otherwise; ``predict_ms_median`` is the median
 predictor call [ms] (not part of the planning time), ``predict_prepare_s`` the predictor's
-per-scenario preparation [s] (WaleNet: computing or loading the cached predictions)."""
+per-scenario preparation [s] (WaleNet: computing or loading the cached predictions). ``wall_s`` is
+the job's wall time [s]: its planner's run plus an equal share of its scenario's load (one load
+serves all planners of a scenario, :func:`riskplan.bench.execute.run_group`)."""
 
 FLOAT_COLUMNS = ("plan_ms_median", "plan_ms_p95", "plan_ms_max", "min_obstacle_distance", "obstacle_cost",
                  "steering_rate", "long_jerk", "wall_s", "cr_cost", "predict_ms_median", "predict_prepare_s")
