@@ -167,11 +167,12 @@ def run_job(job: Job) -> dict:
 def run_group(jobs: tuple[Job, ...]) -> list[dict]:
     """Run jobs of one scenario file (and one settings document) on one loaded scenario; one row each.
 
-    The scenario is read once (its XML, route, road boundary and collision checker: about a quarter of
-    a job's time) and shared by the planners: a run reads it and never changes it (the judge's only
-    state is a memo of time slices). Each job keeps its own time limit, starting with its own
-    planner; the load runs under the first job's limit, and its time is shared equally in the rows'
-    ``wall_s``. A scenario that cannot be loaded gives every job the same invalid / error / timeout row.
+    The scenario is read once (its XML, route, road boundary and collision checker: a tenth to a
+    quarter of a job's time when each planner read it) and shared by the planners: a run reads it and
+    never changes it (the judge's only state is a memo of time slices). Each job keeps its own time
+    limit, starting with its own planner; the load runs under the first job's limit, and its time is
+    shared equally in the rows' ``wall_s``. A scenario that cannot be loaded gives every job the same
+    invalid / error / timeout row.
     Rows come back in the order of ``jobs``.
     """
     if not jobs:
