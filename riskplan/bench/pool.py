@@ -25,9 +25,10 @@ class TaskKilled(TimeoutError):
     """A task that ran past the pool's ``kill_after`` limit and was killed."""
 
 
-def _limit(kill_after, item) -> float | None:
-    """``kill_after`` for ``item`` [s] (None: no limit)."""
-    return kill_after(item) if callable(kill_after) else kill_after
+def _overdue(kill_after: KillAfter, item, elapsed: float) -> bool:
+    """True when a task of ``item`` running for ``elapsed`` [s] is past its ``kill_after`` limit."""
+    limit = kill_after(item) if callable(kill_after) else kill_after
+    return bool(limit) and elapsed > limit
 
 
 class WorkerPool(Protocol):
@@ -131,8 +132,7 @@ class ProcessPool:
                 except Exception as exc:
                     yield item, None, exc
             now = time.monotonic()
-            overdue = [f for f, (it, _, t0) in in_flight.items()
-                       if _limit(self.kill_after, it) and now - t0 > _limit(self.kill_after, it)]
+            overdue = [f for f, (it, _, t0) in in_flight.items() if _overdue(self.kill_after, it, now - t0)]
             if overdue:
                 for fut in overdue:
                     item, _, t0 = in_flight.pop(fut)
@@ -204,7 +204,7 @@ class RayPool:
                     yield item, None, exc
             now = time.monotonic()
             for ref, (item, t0) in list(in_flight.items()):
-                if _limit(self.kill_after, item) and now - t0 > _limit(self.kill_after, item):
+                if _overdue(self.kill_after, item, now - t0):
                     in_flight.pop(ref)
                     ray.cancel(ref, force=True)
                     yield item, None, TaskKilled(f"killed after {now - t0:.0f} s")

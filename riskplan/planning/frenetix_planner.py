@@ -234,23 +234,14 @@ class FrenetixPlanner:
         return out
 
     def _candidate(self, sample, ego_theta: float) -> _Candidate | None:
-        c = sample.cartesian
-        x, y = np.asarray(c.x, float), np.asarray(c.y, float)
-        theta, v, kappa = np.asarray(c.theta, float), np.asarray(c.v, float), np.asarray(c.kappa, float)
-        n = self.config.n_steps + 1
-        if min(len(x), len(y), len(theta), len(v), len(kappa)) < n:
-            return None
-        x, y, theta, v, kappa = x[:n], y[:n], theta[:n], v[:n], kappa[:n]
-        if not all(np.all(np.isfinite(a)) for a in (x, y, theta, v, kappa)):
-            return None
-        # continuous headings that start next to the ego's own heading
-        theta = np.unwrap(theta)
-        theta = theta + (ego_theta + wrap_angle(theta[0] - ego_theta) - theta[0])
-        return _Candidate(sample, np.stack([x, y], -1), theta, v, kappa)
+        """One ranked sample as a :class:`_Candidate` (None: too short or not finite); see :meth:`_candidates`."""
+        got = self._candidates([sample], ego_theta)
+        return got[0] if got else None
 
     def _candidates(self, samples: list, ego_theta: float) -> list[_Candidate]:
-        """:meth:`_candidate` of each sample, in order, those that give none left out: the arrays of
-        all samples checked and unwrapped at once (the same arithmetic, the same values)."""
+        """The ranked samples as candidates (rear axle, global frame), in order: those shorter than the
+        horizon or not finite are left out; headings unwrapped and shifted to start next to the ego's
+        ``ego_theta`` [rad]. The arrays of all samples are checked and unwrapped at once."""
         n = self.config.n_steps + 1
         kept, rows = [], []
         for sample in samples:

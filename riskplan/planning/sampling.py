@@ -19,8 +19,7 @@ def longitudinal_bounds(v0: float, horizon: float, params: VehicleParams = BMW_3
 
     Trapezoidal integration at ``dt`` [s] in plain floats (the same arithmetic as
     :func:`riskplan.vehicle.limits.available_acceleration` element by element; called three times
-    per planning cycle with the same speed (densification rounds): cached; numpy's per-call
-    overhead had cost ~4 ms a cycle).
+    per planning cycle with the same speed (densification rounds): cached).
     """
     n = int(round(horizon / dt))
     a_max, v_s, v_max = float(params.a_max), float(params.v_switch), float(params.v_max)

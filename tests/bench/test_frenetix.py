@@ -180,6 +180,25 @@ def test_predictions_for_the_core_are_bit_for_bit_the_per_element_build(smoke_fi
                 assert np.array_equal(np.asarray(getattr(a, field)), np.asarray(getattr(b, field))), field
 
 
+def _reference_candidate(planner, sample, ego_theta):
+    """One sample at a time (the adapter's former per-sample conversion): the oracle of the batch."""
+    from riskplan.geometry import wrap_angle
+    from riskplan.planning.frenetix_planner import _Candidate
+
+    c = sample.cartesian
+    x, y = np.asarray(c.x, float), np.asarray(c.y, float)
+    theta, v, kappa = np.asarray(c.theta, float), np.asarray(c.v, float), np.asarray(c.kappa, float)
+    n = planner.config.n_steps + 1
+    if min(len(x), len(y), len(theta), len(v), len(kappa)) < n:
+        return None
+    x, y, theta, v, kappa = x[:n], y[:n], theta[:n], v[:n], kappa[:n]
+    if not all(np.all(np.isfinite(a)) for a in (x, y, theta, v, kappa)):
+        return None
+    theta = np.unwrap(theta)
+    theta = theta + (ego_theta + wrap_angle(theta[0] - ego_theta) - theta[0])
+    return _Candidate(sample, np.stack([x, y], -1), theta, v, kappa)
+
+
 def test_candidates_in_batch_are_those_of_one_by_one(smoke_files):
     sc = load_scenario(next(f for f in smoke_files if f.name == "DEU_IV21-3_1_T-1.xml"))
     planner = build_planner("frenetix")
@@ -189,7 +208,7 @@ def test_candidates_in_batch_are_those_of_one_by_one(smoke_files):
     samples = list(planner._handler.get_sorted_trajectories())
     assert len(samples) == 800
     theta = float(sc.ego_initial[4]) + 2 * np.pi  # an ego heading a turn away: the offset is applied
-    one = [c for c in (planner._candidate(s, theta) for s in samples) if c is not None]
+    one = [c for c in (_reference_candidate(planner, s, theta) for s in samples) if c is not None]
     batch = planner._candidates(samples, theta)
     assert len(one) == len(batch) > 0
     for a, b in zip(one, batch, strict=True):
@@ -197,3 +216,7 @@ def test_candidates_in_batch_are_those_of_one_by_one(smoke_files):
         for field in ("xy", "theta", "v", "kappa"):
             assert np.array_equal(getattr(a, field), getattr(b, field)), field
     assert planner._candidates([], theta) == []
+    single = planner._candidate(samples[0], theta)
+    ref = _reference_candidate(planner, samples[0], theta)
+    assert (single is None) == (ref is None)
+    assert single is None or np.array_equal(single.theta, ref.theta)
