@@ -408,7 +408,7 @@ def test_fallback_primitives_are_what_the_vehicle_model_drives(tmp_path, model, 
     extra = planner._fallback_primitives(states, np.zeros(6), None, None, sc.dt)
     assert len(extra) == min(6, planner.config.fallback.primitives) > 0
     for name, traj in extra:
-        i = int(name.split("#")[1])
+        i = int(name.split("#")[1].split()[0])
         if refine:
             np.testing.assert_allclose(traj.states, rollout(obs.ego, traj.controls, sc.dt), atol=1e-9)
             assert sc.judge.feasible(traj.states, sc.dt) == (True, "feasible")  # full reconstruction

@@ -91,12 +91,26 @@ class FallbackConfig:
     lane_width : lateral shift of the lane-change options [m] (one lane to the left / right,
         offered where the road's lateral bounds leave room for the vehicle)
     primitives : lowest-risk network primitives offered besides the braking manoeuvres
+    primitive_rollout : how the hybrid planner (which refines, so executes vehicle-model
+        trajectories) turns a primitive into an option: "tracked" (ours, default), the vehicle
+        model tracking the primitive with controls clipped to the limits
+        (:func:`riskplan.planning.tracking.track_states`); or "open-loop", driven by the
+        primitive's finite-difference controls and dropped where those break a limit (before
+        2026-12-24: their steering rate broke the limit in most cycles, so the family had no
+        primitive at all). Also the candidates whose refinement failed are offered (tracked),
+        before the lowest-risk ones, with "tracked"
     tie_tol : options whose probability is within this of the lowest count as equally safe; the
         first of them in family order (braking, strongest first, then primitives) is taken
     late_contact_s : an option whose first contact with the road boundary is later than the time
         the strongest braking needs to stop from the current speed plus this margin [s] counts as
         clear (the planner replans long before it and can still stop); < 0 counts only options
         that never touch
+    early_contact_s : where no option clear of the road boundary (as ``late_contact_s`` says)
+        has a collision probability at or below the planner's P_coll,max, options whose first
+        contact is at least this far ahead [s] count as clear too (ours; the planner's own rule
+        for its candidates, ``boundary_min_contact``: it replans long before the contact; before
+        2026-12-24 a braking manoeuvre certain to hit a vehicle won over a primitive touching the
+        boundary 1.9 s ahead); < 0: off
     switch_margin : in the hybrid planner's degraded mode (no candidate below P_coll,max) a braking
         manoeuvre replaces the selected candidate only if its collision probability is lower by
         more than this (ours: a hard brake that is barely safer invites a rear-end collision with
@@ -112,17 +126,20 @@ class FallbackConfig:
     accels: tuple[float, ...] = (0.0, 1.0)
     lane_width: float = 3.5
     primitives: int = 5
+    primitive_rollout: str = "tracked"
     tie_tol: float = 1e-4
     late_contact_s: float = 1.0
+    early_contact_s: float = 1.0
     switch_margin: float = 0.02
     acceptable_by_cost: bool = False
 
     def __post_init__(self) -> None:
         if not self.decels or min(self.decels) < 0 or self.lane_width <= 0 or self.primitives < 0 \
                 or self.tie_tol < 0 or min(self.accels, default=0.0) < 0 \
-                or self.switch_margin < 0:
+                or self.switch_margin < 0 or self.primitive_rollout not in ("tracked", "open-loop"):
             raise ValueError("FallbackConfig needs decels >= 0 (at least one), lane_width > 0, "
-                             "primitives >= 0, tie_tol >= 0, accels >= 0, switch_margin >= 0")
+                             "primitives >= 0, tie_tol >= 0, accels >= 0, switch_margin >= 0, "
+                             "primitive_rollout 'tracked' or 'open-loop'")
 
 
 @dataclass
@@ -183,7 +200,8 @@ def fallback_family(ego: np.ndarray, road, dt: float, n_steps: int, config: Fall
 
 def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, first_contact: np.ndarray,
                     tie_tol: float = 1e-4, late_contact: int = 0, cost: np.ndarray | None = None,
-                    p_accept: float | None = None) -> tuple[int, str]:
+                    p_accept: float | None = None, early_contact: int = 0,
+                    p_safe: float | None = None) -> tuple[int, str]:
     """Index of the safest option and why.
 
     Among the options clear of the road boundary (``first_contact < 0``, or at least
@@ -191,7 +209,9 @@ def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, f
     ``tie_tol`` of it are equally safe and the first in list order wins. Where every option
     touches the boundary earlier, the latest first contact wins (then the lowest probability).
     Given ``cost`` and ``p_accept``, the clear options with ``p_coll <= p_accept`` are ranked by
-    ``cost`` instead (lowest wins), where there is at least one.
+    ``cost`` instead (lowest wins), where there is at least one. Given ``early_contact`` > 0 and
+    ``p_safe``, where no clear option has ``p_coll <= p_safe``, the options touching the boundary
+    ``early_contact`` steps ahead or later count as clear too.
 
     Parameters
     ----------
@@ -203,6 +223,13 @@ def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, f
     p = np.asarray(p_coll, dtype=float)
     fc = np.asarray(first_contact)
     clear = (fc < 0) | ((fc >= late_contact) if late_contact > 0 else False)
+    widened = ""
+    if early_contact > 0 and p_safe is not None and not (clear & (p <= p_safe)).any():
+        wide = clear | (fc >= early_contact)
+        if wide.any() and (not clear.any() or p[wide].min() < p[clear].min() - tie_tol):
+            clear = wide
+            widened = (f"; none of those clear of it at or below P = {p_safe:g}: options touching it "
+                       f"{early_contact} steps ahead or later count")
     if cost is not None and p_accept is not None:
         ok = clear & (p <= p_accept)
         if ok.any():
@@ -214,7 +241,7 @@ def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, f
         p_min = p[clear].min()
         idx = int(np.flatnonzero(clear & (p <= p_min + tie_tol))[0])
         late = f" (or touching it {late_contact} steps ahead or later)" if late_contact > 0 else ""
-        why = f"lowest collision probability of the {int(clear.sum())} options clear of the road boundary{late}"
+        why = f"lowest collision probability of the {int(clear.sum())} options clear of the road boundary{late}{widened}"
     else:
         latest = fc.max()
         cand = np.flatnonzero(fc == latest)
@@ -226,7 +253,8 @@ def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, f
 def risk_checked_fallback(ego: np.ndarray, road, dt: float, n_steps: int, risk_fn, contact_fn,
                           extra: list[tuple[str, Trajectory]] = (), config: FallbackConfig = FallbackConfig(),
                           params: VehicleParams = BMW_320I, first: tuple[str, Trajectory] | None = None,
-                          first_margin: float = 0.0, cost_fn=None, p_accept: float | None = None) -> FallbackChoice:
+                          first_margin: float = 0.0, cost_fn=None, p_accept: float | None = None,
+                          p_safe: float | None = None) -> FallbackChoice:
     """Build the family, evaluate it and choose (see :func:`choose_fallback`).
 
     Parameters
@@ -238,6 +266,7 @@ def risk_checked_fallback(ego: np.ndarray, road, dt: float, n_steps: int, risk_f
         degraded mode); it wins unless another option is safer by more than ``first_margin``
     cost_fn, p_accept : with ``config.acceptable_by_cost`` and no ``first``: (K, N + 1, 5) states
         and (K,) probabilities -> (K,) planner cost, and P_coll,max (see :func:`choose_fallback`)
+    p_safe : P_coll,max of ``config.early_contact_s`` (None: that rule is off)
     """
     options = ([first] if first is not None else []) + fallback_family(ego, road, dt, n_steps, config, params) \
         + list(extra)
@@ -254,7 +283,9 @@ def risk_checked_fallback(ego: np.ndarray, road, dt: float, n_steps: int, risk_f
     cost = None
     if config.acceptable_by_cost and first is None and cost_fn is not None and p_accept is not None:
         cost = np.asarray(cost_fn(states, p), dtype=float)
-    idx, why = choose_fallback(options, p_rank, fc, config.tie_tol, late, cost, p_accept)
+    early = int(np.ceil(config.early_contact_s / dt - 1e-9)) if config.early_contact_s >= 0 else 0
+    idx, why = choose_fallback(options, p_rank, fc, config.tie_tol, late, cost, p_accept,
+                               early_contact=early, p_safe=p_safe)
     name, traj = options[idx]
     n_touch = int((fc >= 0).sum())
     reason = f"{name} (P = {p[idx]:.2e}; {why}; {len(options)} options, {n_touch} touch the boundary)"

@@ -25,6 +25,7 @@ from riskplan.planning.registry import register
 from riskplan.planning.risk_eval import footprint_centers, pose_risk, trajectory_risk
 from riskplan.planning.sampling import footprint_on_road, sample_goals
 from riskplan.planning.timing import GoalTiming, timed_road
+from riskplan.planning.tracking import track_states
 from riskplan.types import Observation, PlanResult, Trajectory
 from riskplan.vehicle.limits import check_limits
 from riskplan.vehicle.model import rk4_step, rollout
@@ -99,7 +100,7 @@ class HybridPlanner:
                   states: np.ndarray | None = None, p_traj: np.ndarray | None = None,
                   total: np.ndarray | None = None, selected: Trajectory | None = None,
                   selected_status: str = "", feas: np.ndarray | None = None,
-                  rank: np.ndarray | None = None) -> PlanResult:
+                  rank: np.ndarray | None = None, tried: list[int] | tuple[int, ...] = ()) -> PlanResult:
         """The risk-checked fallback: the family of braking manoeuvres plus the lowest-risk
         primitives (those within the vehicle limits where the planner refines), chosen by the exact
         collision probability among those clear of the road boundary.
@@ -110,7 +111,7 @@ class HybridPlanner:
         candidates; where given, the options compete on that measure instead of P_c,zeta."""
         cfg, p = self.config, self.params
         tf = time.perf_counter()
-        extra = self._fallback_primitives(states, p_traj if rank is None else rank, total, feas, obs.dt)
+        extra = self._fallback_primitives(states, p_traj if rank is None else rank, total, feas, obs.dt, tried)
         pred = obs.predictions
 
         def risk(x):  # the planner's own risk model (an ablation variant's approximation there too)
@@ -126,7 +127,8 @@ class HybridPlanner:
                                        lambda x: self._fallback_contact(x, road), extra, cfg.fallback, p,
                                        first=first, first_margin=cfg.fallback.switch_margin,
                                        cost_fn=cost,
-                                       p_accept=cfg.sampling.p_coll_max if cfg.use_threshold and rank is None else None)
+                                       p_accept=cfg.sampling.p_coll_max if cfg.use_threshold and rank is None else None,
+                                       p_safe=cfg.sampling.p_coll_max)
         if rank is not None:
             reason += f" (options ranked by the collision probability discounted over {cfg.degraded_tau:g} s)"
         counts["fallback_options"] = choice.n_options
@@ -159,37 +161,63 @@ class HybridPlanner:
         return (p_steps * np.exp(-t / self.config.degraded_tau)).max(axis=1)
 
     def _fallback_primitives(self, states: np.ndarray | None, p_traj: np.ndarray | None, total: np.ndarray | None,
-                             feas: np.ndarray | None, dt: float) -> list[tuple[str, Trajectory]]:
-        """The lowest-risk candidates as fallback options (at most ``fallback.primitives``).
+                             feas: np.ndarray | None, dt: float,
+                             tried: list[int] | tuple[int, ...] = ()) -> list[tuple[str, Trajectory]]:
+        """The candidates whose refinement failed and the lowest-risk candidates as fallback
+        options (at most ``fallback.primitives`` of the latter).
 
-        Where the planner refines (``hybrid``), an option is the vehicle model driven by the
-        primitive's finite-difference controls (the network's states are an approximation, a few
-        centimetres off the kinematics: executed raw, the drivability checker can find the
-        transition infeasible), kept if that rollout is within the limits; ``rbfn-only`` executes
-        the primitive itself, as it does its selections.
+        Where the planner refines (``hybrid``), an option is a vehicle-model trajectory, kept if it
+        is within the limits: with ``fallback.primitive_rollout = "tracked"`` the model tracking
+        the primitive (:func:`riskplan.planning.tracking.track_states`, controls clipped to the
+        limits), and the ``tried`` candidates (those the refinement failed on: they passed the
+        checks before it) come first; with "open-loop" the model driven by the primitive's
+        finite-difference controls (the network's states are an approximation, a few centimetres
+        off the kinematics: executed raw, the drivability checker can find the transition
+        infeasible), ``tried`` unused. ``rbfn-only`` executes the primitive itself, as it does
+        its selections.
 
         Parameters
         ----------
         states : (C, N + 1, 5) candidates; p_traj : (C,) their collision probability;
         total : (C,) their cost (ties); feas : (C,) within the combined-acceleration filter
         dt : step [s]
+        tried : indices into ``states`` of the candidates whose refinement failed
         """
         cfg, p = self.config, self.params
+        fc = cfg.fallback
         extra: list[tuple[str, Trajectory]] = []
-        if states is None or not len(states) or not cfg.fallback.primitives:
+        if states is None or not len(states) or not fc.primitives:
             return extra
         # lowest probability first, the cheaper first among equal ones
         order = np.argsort(p_traj, kind="stable") if total is None else np.lexsort((total, p_traj))
         order = order[feas[order]] if feas is not None else order
-        for idx in order[: 4 * cfg.fallback.primitives]:
-            if len(extra) >= cfg.fallback.primitives:
+        if not cfg.use_refinement:
+            return [(f"primitive #{int(i)}", Trajectory(states[i], controls_from_states(states[i], dt), dt))
+                    for i in order[: fc.primitives]]
+        if fc.primitive_rollout == "tracked":
+            first = [int(i) for i in tried]
+            low = [int(i) for i in order[: 2 * fc.primitives] if int(i) not in first]
+            idx = np.asarray(first + low, dtype=int)
+            xs, us = track_states(states[idx], dt, p)
+            ok = np.all(np.isfinite(xs), axis=(1, 2)) & check_limits(xs, us, p, tol=1e-6).ok
+            n_low = 0
+            for j, i in enumerate(idx):
+                if not ok[j]:
+                    continue
+                if j >= len(first):
+                    if n_low >= fc.primitives:
+                        break
+                    n_low += 1
+                what = "refinement failed" if j < len(first) else "low risk"
+                extra.append((f"primitive #{int(i)} (tracked, {what})", Trajectory(xs[j], us[j], dt)))
+            return extra
+        for idx in order[: 4 * fc.primitives]:
+            if len(extra) >= fc.primitives:
                 break
             u = controls_from_states(states[idx], dt)
-            x = states[idx]
-            if cfg.use_refinement:
-                x = rollout(states[idx][0], u, dt, p)
-                if not (np.all(np.isfinite(x)) and check_limits(x, u, p, tol=1e-6).ok):
-                    continue
+            x = rollout(states[idx][0], u, dt, p)
+            if not (np.all(np.isfinite(x)) and check_limits(x, u, p, tol=1e-6).ok):
+                continue
             extra.append((f"primitive #{int(idx)}", Trajectory(x, u, dt)))
         return extra
 
@@ -405,15 +433,18 @@ class HybridPlanner:
                 return "refined trajectory touches the road boundary", True
             return "", False
 
+        failed: list[int] = []  # candidates whose refinement failed: tracked, they join the fallback family
         for idx in cands:
             res = self._refine(ego, states[idx], obs)
             if not res.success:
                 failures += 1
+                failed.append(int(idx))
                 status = res.status
                 continue
             why, boundary = road_fail(res, idx)
             if why:
                 failures += 1
+                failed.append(int(idx))
                 status = why
                 counts["rejected_boundary"] += int(boundary)
                 continue
@@ -445,6 +476,7 @@ class HybridPlanner:
                             counts["risk_refined"] = counts.get("risk_refined", 0) + 1
             if cfg.use_threshold and p_ref > sc.p_coll_max:
                 failures += 1
+                failed.append(int(idx))
                 counts["rejected_refined_risk"] = counts.get("rejected_refined_risk", 0) + 1
                 status = f"refined trajectory above P_coll,max (P = {p_ref:.2e})"
                 if cfg.refined_competes:
@@ -472,9 +504,9 @@ class HybridPlanner:
                 rank = self._discounted(p_steps, obs.dt) if discount else None
                 selected = f"refined #{int(idx)} (P = {p_ref:.2e}), {res.status}{late}"
             return self._fallback(obs, road, reason, timings, counts, t0, states, p_traj, terms["total"],
-                                  selected=traj, selected_status=selected, feas=feas, rank=rank)
+                                  selected=traj, selected_status=selected, feas=feas, rank=rank, tried=failed)
         return self._fallback(obs, road, reason, timings, counts, t0, states, p_traj, terms["total"],
-                              feas=feas, rank=rank)
+                              feas=feas, rank=rank, tried=failed)
 
     def _risk_refined(self, ego: np.ndarray, prim: np.ndarray, res, obs: Observation, counts: dict, road_fail):
         """The risk-aware refinement of primitive ``prim`` (N + 1, 5) from the plain refinement
