@@ -241,7 +241,8 @@ def choose_fallback(options: list[tuple[str, Trajectory]], p_coll: np.ndarray, f
         p_min = p[clear].min()
         idx = int(np.flatnonzero(clear & (p <= p_min + tie_tol))[0])
         late = f" (or touching it {late_contact} steps ahead or later)" if late_contact > 0 else ""
-        why = f"lowest collision probability of the {int(clear.sum())} options clear of the road boundary{late}{widened}"
+        why = (f"lowest collision probability of the {int(clear.sum())} options clear of the road "
+               f"boundary{late}{widened}")
     else:
         latest = fc.max()
         cand = np.flatnonzero(fc == latest)
