@@ -32,6 +32,25 @@ def test_choose_fallback_rules():
     assert idx == 2                                   # step 9 is too early
 
 
+def test_early_contact_counts_where_every_clear_option_is_risky():
+    """A brake certain to hit a vehicle (P = 1, clear of the boundary) against a primitive that touches
+    the boundary 15 steps ahead (P = 1e-3): with the early-contact rule the primitive wins; it does not
+    where a clear option is acceptable, nor where the contact is earlier than ``early_contact``."""
+    opts = [(f"o{i}", None) for i in range(3)]
+    fc = np.array([-1, 15, 5])
+    p = np.array([1.0, 1e-3, 0.0])
+    assert choose_fallback(opts, p, fc, late_contact=23)[0] == 0                 # rule off: the clear one
+    idx, why = choose_fallback(opts, p, fc, late_contact=23, early_contact=10, p_safe=0.01)
+    assert idx == 1 and "10 steps ahead or later count" in why                   # step 5 is still too early
+    p_ok = np.array([0.005, 1e-3, 0.0])                                          # clear and acceptable: kept
+    assert choose_fallback(opts, p_ok, fc, late_contact=23, early_contact=10, p_safe=0.01)[0] == 0
+    # every option touching early: the latest contact, as without the rule
+    idx, why = choose_fallback(opts, p, np.array([3, 4, 5]), late_contact=23, early_contact=10, p_safe=0.01)
+    assert idx == 2 and "latest" in why
+    with pytest.raises(ValueError):
+        FallbackConfig(primitive_rollout="raw")
+
+
 def test_fallback_config_is_validated():
     with pytest.raises(ValueError):
         FallbackConfig(decels=())

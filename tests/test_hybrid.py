@@ -11,7 +11,7 @@ from shapely.geometry import Polygon
 
 from riskplan.planning.config import HybridConfig, SamplingConfig
 from riskplan.planning.hybrid import HybridPlanner
-from riskplan.planning.refine import RefineResult
+from riskplan.planning.refine import RefineResult, controls_from_states
 from riskplan.planning.sampling import footprint_on_road, sample_goals
 from riskplan.scenario import load_scenario
 from riskplan.scenario.prediction import build_predictor
@@ -416,6 +416,42 @@ def test_fallback_primitives_are_what_the_vehicle_model_drives(tmp_path, model, 
         else:
             np.testing.assert_array_equal(traj.states, states[i])
 
+
+
+def test_fallback_tracks_primitives_whose_own_controls_break_the_limits(tmp_path, model):
+    """Primitives whose finite-difference steering rate breaks the limit (the network's steering is
+    a few hundredths of a radian off, not smooth): open loop they are dropped and the family has no
+    primitive at all (before 2026-12-24); tracked, each is an option within the limits, the
+    candidates whose refinement failed first."""
+    from riskplan.planning.fallback import FallbackConfig
+    from riskplan.vehicle.model import rollout
+
+    sc = _scene(tmp_path)
+    obs = _obs(sc)
+    q = np.zeros((6, 8))
+    q[:, :5] = [obs.ego[0], obs.ego[1], obs.ego[4], obs.ego[2], obs.ego[3]]
+    q[:, 5] = obs.ego[0] + np.linspace(20.0, 30.0, 6)
+    q[:, 6] = obs.ego[1] + np.linspace(-1.0, 1.0, 6)
+    states = model.predict(q, out_of_domain="raise")
+    states[:, 0] = obs.ego
+    states[:, 1:, 3] += 0.03 * (-1.0) ** np.arange(states.shape[1] - 1)   # steering jitter: 0.6 rad/s
+    assert check_limits(states, controls_from_states(states, sc.dt), BMW_320I).steering_rate.all()
+    p = np.linspace(0.0, 0.5, 6)
+    base = HybridConfig()
+    open_loop = HybridPlanner(dataclasses.replace(base, fallback=FallbackConfig(primitive_rollout="open-loop")),
+                              model=model)
+    assert open_loop._fallback_primitives(states, p, None, None, sc.dt, tried=[5]) == []
+    planner = HybridPlanner(base, model=model)
+    extra = planner._fallback_primitives(states, p, None, None, sc.dt, tried=[5])
+    names = [n for n, _ in extra]
+    assert names[0] == "primitive #5 (tracked, refinement failed)"
+    assert names[1:] == [f"primitive #{i} (tracked, low risk)" for i in range(min(5, base.fallback.primitives))]
+    for name, traj in extra:
+        i = int(name.split("#")[1].split()[0])
+        assert check_limits(traj.states, traj.controls, BMW_320I, tol=1e-6).ok
+        np.testing.assert_allclose(traj.states, rollout(obs.ego, traj.controls, sc.dt), atol=1e-9)
+        assert sc.judge.feasible(traj.states, sc.dt) == (True, "feasible")
+        assert np.max(np.abs(traj.states[:, :2] - states[i, :, :2])) < 0.3  # close to the primitive
 
 def test_a_car_closing_from_behind_is_not_answered_by_braking(tmp_path, model):
     """A car closes in at 18 m/s from behind in the ego's lane (ego 10 m/s): every candidate staying

@@ -102,7 +102,7 @@ def track_states(ref: np.ndarray, dt: float, params: VehicleParams = BMW_320I, p
     -------
     states : (K, N + 1, 5) the rollout (RK4, controls held over each step)
     controls : (K, N, 2) [a, v_delta], within the acceleration, steering-rate, speed and
-        combined-acceleration limits wherever the reference leaves room for them
+        combined-acceleration limits wherever the start state is within them
     """
     from riskplan.vehicle.limits import available_acceleration
     from riskplan.vehicle.model import rk4_step
