@@ -6,9 +6,12 @@ only if the solver succeeds and the refined trajectory passes the limit check; e
 candidate, else the risk-checked fallback (:func:`riskplan.planning.fallback.risk_checked_fallback`).
 Candidates whose trajectory collision probability exceeds P_coll,max, and those whose footprint
 leaves the lateral road bounds (by more than the ego's footprint does now), are rejected before
-ranking. Where no candidate is below P_coll,max (degraded mode) all are ranked by the cost, whose
-collision term then dominates, and the selected trajectory is kept unless a fallback manoeuvre is
-safer by more than ``fallback.switch_margin``. ``rbfn-only`` executes the selected primitive unrefined.
+ranking. Where no candidate is below P_coll,max (degraded mode) all are ranked by the discounted
+collision probability (``degraded_rank``; "cost": the paper's cost, whose collision term then
+dominates), and the selected trajectory is kept unless a fallback manoeuvre is safer by more than
+``fallback.switch_margin``. The fallback family holds the candidates whose refinement failed and
+the lowest-risk primitives too, each tracked by the vehicle model. ``rbfn-only`` executes the
+selected primitive unrefined.
 """
 
 from __future__ import annotations
@@ -101,9 +104,10 @@ class HybridPlanner:
                   total: np.ndarray | None = None, selected: Trajectory | None = None,
                   selected_status: str = "", feas: np.ndarray | None = None,
                   rank: np.ndarray | None = None, tried: list[int] | tuple[int, ...] = ()) -> PlanResult:
-        """The risk-checked fallback: the family of braking manoeuvres plus the lowest-risk
-        primitives (those within the vehicle limits where the planner refines), chosen by the exact
-        collision probability among those clear of the road boundary.
+        """The risk-checked fallback: the family of braking manoeuvres plus the candidates whose
+        refinement failed (``tried``) and the lowest-risk primitives (tracked by the vehicle model
+        where the planner refines: :meth:`_fallback_primitives`), chosen by the exact collision
+        probability among those clear of the road boundary.
 
         ``selected`` (degraded mode: no candidate below P_coll,max) is the planner's own choice;
         it is kept (not a fallback) unless a fallback option is safer by more than
