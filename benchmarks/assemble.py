@@ -14,6 +14,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ORDER = [
     ("summary.md", "Summary"),
+    ("session20.md", "2026-12-24 (session 20): the hybrid's fallback family tracks its primitives (issue 13); "
+                     "dev-600 under three predictors"),
     ("session19.md", "2026-12-23 (session 19): benchmark throughput (issue 14, item 6): one load per scenario, "
                      "the dev-600 x 4 table in 42 min"),
     ("session17.md", "2026-12-22 (session 17): performance (issue 14): cost stage, refinement, data-set solves, "
