@@ -390,6 +390,17 @@ def test_discounted_probability_is_the_weighted_maximum(model):
         HybridConfig(degraded_rank="lowest")
 
 
+def _six_primitives(model, obs) -> np.ndarray:
+    """(6, N + 1, 5) network primitives from the ego of ``obs`` to goals 20-30 m ahead, 1 m either side."""
+    q = np.zeros((6, 8))
+    q[:, :5] = [obs.ego[0], obs.ego[1], obs.ego[4], obs.ego[2], obs.ego[3]]
+    q[:, 5] = obs.ego[0] + np.linspace(20.0, 30.0, 6)
+    q[:, 6] = obs.ego[1] + np.linspace(-1.0, 1.0, 6)
+    states = model.predict(q, out_of_domain="raise")
+    states[:, 0] = obs.ego
+    return states
+
+
 @pytest.mark.parametrize("refine", [True, False])
 def test_fallback_primitives_are_what_the_vehicle_model_drives(tmp_path, model, refine):
     """hybrid: a primitive fallback option is the vehicle model driven by the primitive's controls
@@ -399,12 +410,7 @@ def test_fallback_primitives_are_what_the_vehicle_model_drives(tmp_path, model, 
     sc = _scene(tmp_path)
     obs = _obs(sc)
     planner = HybridPlanner(HybridConfig(use_refinement=refine), model=model)
-    q = np.zeros((6, 8))
-    q[:, :5] = [obs.ego[0], obs.ego[1], obs.ego[4], obs.ego[2], obs.ego[3]]
-    q[:, 5] = obs.ego[0] + np.linspace(20.0, 30.0, 6)
-    q[:, 6] = obs.ego[1] + np.linspace(-1.0, 1.0, 6)
-    states = model.predict(q, out_of_domain="raise")
-    states[:, 0] = obs.ego
+    states = _six_primitives(model, obs)
     extra = planner._fallback_primitives(states, np.zeros(6), None, None, sc.dt)
     assert len(extra) == min(6, planner.config.fallback.primitives) > 0
     for name, traj in extra:
@@ -428,12 +434,7 @@ def test_fallback_tracks_primitives_whose_own_controls_break_the_limits(tmp_path
 
     sc = _scene(tmp_path)
     obs = _obs(sc)
-    q = np.zeros((6, 8))
-    q[:, :5] = [obs.ego[0], obs.ego[1], obs.ego[4], obs.ego[2], obs.ego[3]]
-    q[:, 5] = obs.ego[0] + np.linspace(20.0, 30.0, 6)
-    q[:, 6] = obs.ego[1] + np.linspace(-1.0, 1.0, 6)
-    states = model.predict(q, out_of_domain="raise")
-    states[:, 0] = obs.ego
+    states = _six_primitives(model, obs)
     states[:, 1:, 3] += 0.03 * (-1.0) ** np.arange(states.shape[1] - 1)   # steering jitter: 0.6 rad/s
     assert check_limits(states, controls_from_states(states, sc.dt), BMW_320I).steering_rate.all()
     p = np.linspace(0.0, 0.5, 6)

@@ -414,7 +414,6 @@ class HybridPlanner:
                                       rank=rank)
             timings["total"] = time.perf_counter() - t0
             return PlanResult(traj, f"ok (P = {p_traj[cands[0]]:.2e}{late})", False, timings, counts)
-        failures = 0
         status = ""
         # (measure, index, result, P) of the least risky refined trajectory: in degraded mode, or
         # (refined_competes) of those above P_coll,max outside it
@@ -441,13 +440,11 @@ class HybridPlanner:
         for idx in cands:
             res = self._refine(ego, states[idx], obs)
             if not res.success:
-                failures += 1
                 failed.append(int(idx))
                 status = res.status
                 continue
             why, boundary = road_fail(res, idx)
             if why:
-                failures += 1
                 failed.append(int(idx))
                 status = why
                 counts["rejected_boundary"] += int(boundary)
@@ -479,7 +476,6 @@ class HybridPlanner:
                         if p2 <= sc.p_coll_max:
                             counts["risk_refined"] = counts.get("risk_refined", 0) + 1
             if cfg.use_threshold and p_ref > sc.p_coll_max:
-                failures += 1
                 failed.append(int(idx))
                 counts["rejected_refined_risk"] = counts.get("rejected_refined_risk", 0) + 1
                 status = f"refined trajectory above P_coll,max (P = {p_ref:.2e})"
@@ -490,13 +486,13 @@ class HybridPlanner:
                 continue
             timings["refinement"] = time.perf_counter() - t6
             timings["total"] = time.perf_counter() - t0
-            counts["rejected_refinement"] = failures
+            counts["rejected_refinement"] = len(failed)
             traj = Trajectory(res.states, res.controls, obs.dt)
             sym = "P" if cfg.threshold_on == "probability" else "discounted P"
             return PlanResult(traj, f"ok ({sym} = {p_ref:.2e}, {res.status}{late})", False, timings, counts)
         timings["refinement"] = time.perf_counter() - t6
-        counts["rejected_refinement"] = failures
-        reason = f"{degraded + '; ' if degraded else ''}refinement failed for {failures} candidates ({status})"
+        counts["rejected_refinement"] = len(failed)
+        reason = f"{degraded + '; ' if degraded else ''}refinement failed for {len(failed)} candidates ({status})"
         if best is not None:  # the least risky refined trajectory competes with the fallback family
             _, idx, res, p_ref = best
             traj = Trajectory(res.states, res.controls, obs.dt)

@@ -7,6 +7,9 @@ import math
 
 import numpy as np
 
+from riskplan.geometry import wrap_angle
+from riskplan.vehicle.limits import available_acceleration
+from riskplan.vehicle.model import rk4_step
 from riskplan.vehicle.params import BMW_320I, VehicleParams
 
 
@@ -104,9 +107,6 @@ def track_states(ref: np.ndarray, dt: float, params: VehicleParams = BMW_320I, p
     controls : (K, N, 2) [a, v_delta], within the acceleration, steering-rate, speed and
         combined-acceleration limits wherever the start state is within them
     """
-    from riskplan.vehicle.limits import available_acceleration
-    from riskplan.vehicle.model import rk4_step
-
     ref = np.asarray(ref, dtype=float)
     k, n1 = ref.shape[0], ref.shape[1]
     states = np.empty((k, n1, 5))
@@ -119,11 +119,10 @@ def track_states(ref: np.ndarray, dt: float, params: VehicleParams = BMW_320I, p
         c, sn = np.cos(theta), np.sin(theta)
         dx, dy = ref[:, i, 0] - x, ref[:, i, 1] - y
         e_lon, e_lat = c * dx + sn * dy, -sn * dx + c * dy
-        e_th = np.angle(np.exp(1j * (ref[:, i, 4] - theta)))
+        e_th = wrap_angle(ref[:, i, 4] - theta)
         # longitudinal: the next reference speed, corrected by the position error; within the
         # room the lateral load of the current state leaves (combined-acceleration ellipse)
-        lat = v * v * np.tan(delta) / p.wheelbase / p.a_lat_max
-        room = np.sqrt(np.maximum(0.0, 1.0 - lat * lat)) * 0.999
+        room = longitudinal_room_batch(s, p)
         a = (ref[:, i + 1, 2] - v) / dt + k_s * e_lon
         a = np.clip(a, -p.a_max * room, available_acceleration(v, p) * room)
         a = np.clip(a, (p.v_min - v) / dt, (p.v_max - v) / dt)
