@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from riskplan.sincos import sincos
 from riskplan.types import Predictions
 from riskplan.vehicle.params import BMW_320I, VehicleParams
 
@@ -36,7 +37,8 @@ def _probability_fn(method: str):
 
 def footprint_centers(xy: np.ndarray, theta: np.ndarray, params: VehicleParams = BMW_320I) -> np.ndarray:
     """Footprint centres (..., 2) [m] of rear-axle poses (..., 2), (...)."""
-    return xy + params.rear_axle_to_center * np.stack([np.cos(theta), np.sin(theta)], -1)
+    c, sn = sincos(theta)
+    return xy + params.rear_axle_to_center * np.stack([c, sn], -1)
 
 
 def pose_risk(xy: np.ndarray, theta: np.ndarray, pred: Predictions, step: int, ego_sigma: float,

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from statistics import NormalDist
 
 import numba as nb
 import numpy as np
+
+from riskplan.sincos import sincos_into
 
 from . import validate as V
 
@@ -32,9 +33,13 @@ class SideTable:
 @nb.njit(cache=True, fastmath=False)
 def _rotate_into(heading: np.ndarray, px: np.ndarray, py: np.ndarray, vx: np.ndarray, vy: np.ndarray) -> None:
     """``(vx, vy)[i, k] = R(heading[i]) (px[k], py[k])``."""
-    for i in range(heading.shape[0]):
-        c = math.cos(heading[i])
-        s = math.sin(heading[i])
+    n = heading.shape[0]
+    cs = np.empty(n)
+    sn = np.empty(n)
+    sincos_into(heading, cs, sn)  # vectorised (scalar math.cos / math.sin cost ~10 ns each)
+    for i in range(n):
+        c = cs[i]
+        s = sn[i]
         for j in range(px.shape[0]):
             vx[i, j] = c * px[j] - s * py[j]
             vy[i, j] = s * px[j] + c * py[j]

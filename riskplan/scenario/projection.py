@@ -37,6 +37,8 @@ import math
 import numba as nb
 import numpy as np
 
+from riskplan.sincos import sincos
+
 
 @nb.njit(cache=True)
 def _build(xy: np.ndarray, x0: float, y0: float, g: float, nx: int, ny: int, margin: float):
@@ -296,8 +298,8 @@ def _frame_kernel(states: np.ndarray, cos_th: np.ndarray, sin_th: np.ndarray, co
                   v_ref: np.ndarray, theta: np.ndarray, d_left: np.ndarray, d_right: np.ndarray,
                   slope: np.ndarray, out: np.ndarray) -> int:
     """One pass over the states (P, 5) (see :func:`road_frame`), with ``cos_th, sin_th`` (P,) of
-    their headings (numpy's vectorised cos and sin: numba's scalar calls took a third of the
-    kernel's time); ``out`` (5, P) receives s, d, v_ref(s), theta_ref(s) and the footprint's road
+    their headings (:func:`riskplan.sincos.sincos`, vectorised: numba's scalar calls took a third
+    of the kernel's time); ``out`` (5, P) receives s, d, v_ref(s), theta_ref(s) and the footprint's road
     excess; ``slope`` (4, N - 1) holds np.interp's segment slopes of v_ref, theta, d_right and
     d_left. The nearest vertex of a point comes from the fine grid's lists, else from the coarse
     grid's (``cx0 ... itemsc``), else from a search over every vertex (all exact). A corner in a
@@ -461,7 +463,8 @@ def road_frame(road, states: np.ndarray, corners: np.ndarray, margin: float,
         prof = np.stack([road.v_ref, road.theta, road.d_left, road.d_right]).astype(np.float64)
         slope = np.diff(prof, axis=1) / np.diff(s)  # np.interp's (fp[j+1] - fp[j]) / (xp[j+1] - xp[j])
         slope = slope[[0, 1, 3, 2]]
-        _frame_kernel(st, np.cos(st[:, 4]), np.sin(st[:, 4]), f64(corners), float(margin),
+        cos_th, sin_th = sincos(st[:, 4])
+        _frame_kernel(st, cos_th, sin_th, f64(corners), float(margin),
                       g.x0, g.y0, g.inv_g, g.nx, g.ny, g.start, g.items, g.safe_cells(road, margin),
                       gc.x0, gc.y0, gc.inv_g, gc.nx, gc.ny, gc.start, gc.items,
                       g.xy, f64(road._cos), f64(road._sin), s, prof[0], prof[1], prof[2], prof[3], slope, out)
