@@ -44,6 +44,7 @@ import numba as nb
 import numpy as np
 
 from .libm_exp import exp as libm_exp
+from .vexp import vexp
 from .mills import q_tail_e
 
 __all__ = ["owens_t", "H_CUT"]
@@ -139,7 +140,7 @@ def _finish(p: float, a: float, s0: float, s1: float, e: float) -> float:
     return a * e * s1 / _TWO_PI
 
 
-@nb.njit(cache=True, fastmath=False)
+@nb.njit(cache=True, fastmath={"reassoc", "contract"})
 def owens_t_core(h: float, a: float, fast: bool, eh: float) -> float:
     """Owen's T for ``h >= 0`` and ``0 <= a <= 1`` (Gauss-Legendre, see module docstring), given
     ``eh = exp(-h^2/2)``.
@@ -158,11 +159,11 @@ def owens_t_core(h: float, a: float, fast: bool, eh: float) -> float:
         x2 = _GL_X2[n, i]
         r = _GL_W[n, i] / (1.0 + aa * x2)
         s0 += r
-        s1 += r * libm_exp(-c * x2)
+        s1 += r * vexp(-c * x2)
     return _finish(h, a, s0, s1, eh)
 
 
-@nb.njit(cache=True, fastmath=False)
+@nb.njit(cache=True, fastmath={"reassoc", "contract"})
 def owens_t_core_pair(q: float, p1: float, p2: float, fast: bool, e1: float, e2: float) -> tuple[float, float]:
     """``(T(p1, q/p1), T(p2, q/p2))`` for ``p1, p2 >= q >= 0``, given ``e1, e2 = exp(-p1^2/2),
     exp(-p2^2/2)``, sharing the factors ``g_i = exp(-q^2 s_i^2 / 2)`` (same ``q = p a`` at both
@@ -193,7 +194,7 @@ def owens_t_core_pair(q: float, p1: float, p2: float, fast: bool, e1: float, e2:
     for i in range(n):
         x2 = _GL_X2[n, i]
         w = _GL_W[n, i]
-        g = libm_exp(-c * x2)
+        g = vexp(-c * x2)
         y1 = 1.0 + aa1 * x2
         y2 = 1.0 + aa2 * x2
         wi = w / (y1 * y2)              # one division for both ends
@@ -208,7 +209,7 @@ def owens_t_core_pair(q: float, p1: float, p2: float, fast: bool, e1: float, e2:
     return t1, t2
 
 
-@nb.njit(cache=True, fastmath=False)
+@nb.njit(cache=True, fastmath={"reassoc", "contract"})
 def owens_t_core_diff(h: float, a1: float, a2: float, fast: bool, eh: float) -> float:
     """``T(h, a2) - T(h, a1)`` for ``0 <= a1 <= a2 <= 1`` as one quadrature over ``[a1, a2]``,
     given ``eh = exp(-h^2/2)``.
@@ -228,7 +229,7 @@ def owens_t_core_diff(h: float, a1: float, a2: float, fast: bool, eh: float) -> 
         xx = x * x
         r = _GL_W[n, i] / (1.0 + xx)
         s0 += r
-        s1 += r * libm_exp(-lam * xx)
+        s1 += r * vexp(-lam * xx)
     if h < _H_SPLIT:
         # atan(a2) - atan(a1) = atan((a2 - a1) / (1 + a1 a2)) for a1, a2 >= 0
         return (math.atan(ln / (1.0 + a1 * a2)) - ln * s0 + ln * eh * s1) / _TWO_PI
@@ -279,10 +280,10 @@ def _edge_same_sign(h: float, t1: float, t2: float, fast: bool, eh: float) -> fl
     when ``t1 > h``."""
     if t2 <= h:
         return owens_t_core_diff(h, t1 / h, t2 / h, fast, eh)
-    e2 = libm_exp(-0.5 * t2 * t2)
+    e2 = vexp(-0.5 * t2 * t2)
     if t1 > h:
         # both ends use the a > 1 identity; the Q(h)/2 terms cancel analytically
-        e1 = libm_exp(-0.5 * t1 * t1)
+        e1 = vexp(-0.5 * t1 * t1)
         q1 = q_tail_e(t1, e1)
         q2 = q_tail_e(t2, e2)
         c1, c2 = owens_t_core_pair(h, t1, t2, fast, e1, e2)
@@ -308,14 +309,14 @@ def edge_term(h: float, ta: float, tb: float, fast: bool, d2_cut: float) -> floa
     tmin = ta if ta > 0.0 else (-tb if tb < 0.0 else 0.0)
     if h * h + tmin * tmin >= d2_cut:
         return 0.0
-    eh = libm_exp(-0.5 * h * h)
+    eh = vexp(-0.5 * h * h)
     if ta >= 0.0:
         return _edge_same_sign(h, ta, tb, fast, eh)
     if tb <= 0.0:
         return _edge_same_sign(h, -tb, -ta, fast, eh)
     # exp(-t^2/2) only for ends beyond the foot point (t > h): the others do not use it
-    eb = libm_exp(-0.5 * tb * tb) if tb > h else 0.0
-    ea = libm_exp(-0.5 * ta * ta) if -ta > h else 0.0
+    eb = vexp(-0.5 * tb * tb) if tb > h else 0.0
+    ea = vexp(-0.5 * ta * ta) if -ta > h else 0.0
     if tb > h and -ta > h:
         qh = q_tail_e(h, eh)
         qa = q_tail_e(-ta, ea)
