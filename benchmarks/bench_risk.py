@@ -26,7 +26,6 @@ import numpy as np  # noqa: E402
 from riskplan.risk import (  # noqa: E402
     collision_probability,
     gauss_legendre_probability,
-    libm_exp,
     mahalanobis_probability,
 )
 
@@ -336,8 +335,8 @@ def main() -> None:
         "(sigma 0.3-1.5 m), about 6 edges per pair within reach of the mean, two Owen's T evaluations "
         "(4-11 Gauss-Legendre nodes each) and up to three normal tails per edge. The default (fast) path "
         "computes each exp(-x^2/2) of an edge once and shares it between the Owen's T rules and the tails "
-        "(a Mills-ratio polynomial instead of erfc), and calls exp straight from the C library "
-        f"(riskplan.risk.libm_exp: {libm_exp.SOURCE}).",
+        "(a Mills-ratio polynomial instead of erfc); every exp is riskplan.risk.vexp (arithmetic, so the "
+        "quadrature loops vectorise).",
         f"- wide uncertainty (both vehicles sigma 0.5-1.5 m, all pairs within 10 m, as under a real predictor): "
         f"{60000 / cpu_of[wide_k]:.3g} pair evaluations / s on one core (issue 14 floor 1e6), "
         f"{cpu_of[wide_np] / cpu_of[wide_k]:.2f}x the plain numpy + scipy.special.owens_t closed form of the same "

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+import numba as nb
 import numpy as np
 
 from riskplan.primitives.domain import Domain
@@ -90,6 +91,27 @@ def to_start_frame(q: np.ndarray) -> np.ndarray:
     dx, dy = q[:, 5] - q[:, 0], q[:, 6] - q[:, 1]
     dth = np.angle(np.exp(1j * (q[:, 7] - q[:, 2])))  # wrapped to [-pi, pi]: thetaf + 2 pi is thetaf
     return np.stack([q[:, 3], q[:, 4], c * dx + s * dy, -s * dx + c * dy, dth], 1)
+
+
+@nb.njit(cache=True)
+def _global_states(sm: np.ndarray, q: np.ndarray, c: np.ndarray, s: np.ndarray, out: np.ndarray) -> None:
+    """``out (N, T, 5)`` float64 = :func:`from_start_frame` of the state-major float32 network
+    output ``sm (N, 5, T)`` (the transposed copy and the rigid transformation in one pass, the
+    same operations in the same order); ``c, s (N,)`` = cos, sin of ``q[:, 2]``."""
+    for b in range(sm.shape[0]):
+        x0 = q[b, 0]
+        y0 = q[b, 1]
+        th0 = q[b, 2]
+        cb = c[b]
+        sb = s[b]
+        for k in range(sm.shape[2]):
+            x = np.float64(sm[b, 0, k])
+            y = np.float64(sm[b, 1, k])
+            out[b, k, 0] = x0 + cb * x - sb * y
+            out[b, k, 1] = y0 + sb * x + cb * y
+            out[b, k, 2] = sm[b, 2, k]
+            out[b, k, 3] = sm[b, 3, k]
+            out[b, k, 4] = np.float64(sm[b, 4, k]) + th0
 
 
 def from_start_frame(states: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -230,9 +252,11 @@ class MPRBFNModel:
         with torch_threads(self.threads), torch.inference_mode():
             sm = self._fused.state_major(torch.from_numpy(qe.astype(np.float32))).numpy()
         out = np.empty((len(q), sm.shape[2], sm.shape[1]))
-        out[...] = sm.transpose(0, 2, 1)  # float32 -> float64 in the same pass
         if np.any(q[:, :3]):
-            out = from_start_frame(out, q)
+            # float32 -> float64, transposed and moved to the frame of q, in one compiled pass
+            _global_states(sm, q, np.cos(q[:, 2]), np.sin(q[:, 2]), out)
+        else:
+            out[...] = sm.transpose(0, 2, 1)  # float32 -> float64 in the same pass
         if n_out and out_of_domain == "nan":
             out[~mask] = np.nan
         if return_mask:

@@ -27,10 +27,12 @@ Method (own derivation, no external code):
 The edge terms of the collision-probability kernels (:func:`edge_term`) compute each
 ``exp(-x^2/2)`` an edge needs once and share it between the Owen's T rules and the normal tails,
 ``Q(x) = exp(-x^2/2) R(x)`` with ``R`` a short polynomial (:mod:`riskplan.risk.mills`; more accurate
-than ``erfc`` in the tail), and call exp straight from the C library (:mod:`riskplan.risk.libm_exp`);
-``fast`` selects the :data:`NODES_FAST` node counts (default error budget) or :data:`NODES_PRECISE`.
-On the planning batch this took 16 % less time than the same rules with ``erfc`` and numba's exp
-(BENCHMARKS.md). The public :func:`owens_t` keeps the ``erfc`` tails.
+than ``erfc`` in the tail); ``fast`` selects the :data:`NODES_FAST` node counts (default error
+budget) or :data:`NODES_PRECISE`. On the planning batch this took 16 % less time than the same
+rules with ``erfc`` and numba's exp (BENCHMARKS.md). The public :func:`owens_t` keeps the ``erfc``
+tails. Every exp is :func:`riskplan.risk.vexp.vexp` (arithmetic, 2 ulps): inlined, it lets the
+Gauss-Legendre node loops (compiled with reassociation) vectorise, 1.1x the C library's exp on
+the wide-uncertainty batch (BENCHMARKS.md, session 21).
 
 All functions here are scalar ``@njit`` functions meant to be inlined into the fused kernels of
 :mod:`riskplan.risk.exact`; :func:`owens_t` is a small vectorised wrapper used by the tests.
@@ -43,9 +45,8 @@ import math
 import numba as nb
 import numpy as np
 
-from .libm_exp import exp as libm_exp
-from .vexp import vexp
 from .mills import q_tail_e
+from .vexp import vexp
 
 __all__ = ["owens_t", "H_CUT"]
 
@@ -257,8 +258,8 @@ def owens_t_scalar(h: float, a: float) -> float:
 # --- the edge terms of the collision-probability kernels ---------------------------------------
 # Every exp(-x^2/2) an edge needs is computed once and shared between the Owen's T rules (their
 # factor exp(-p^2/2)) and the normal tails Q(x) = exp(-x^2/2) R(x) (:func:`riskplan.risk.mills.q_tail_e`,
-# a short polynomial, more accurate than erfc in the tail); exp is called straight from the C
-# library (:mod:`riskplan.risk.libm_exp`). ``fast`` only selects the node-count table.
+# a short polynomial, more accurate than erfc in the tail); exp is :func:`riskplan.risk.vexp.vexp`.
+# ``fast`` only selects the node-count table.
 
 
 @nb.njit(cache=True, fastmath=False)

@@ -8,7 +8,7 @@ from statistics import NormalDist
 import numba as nb
 import numpy as np
 
-from riskplan.sincos import sincos_into
+from riskplan.sincos import sincos
 
 from . import validate as V
 
@@ -31,18 +31,15 @@ class SideTable:
 
 
 @nb.njit(cache=True, fastmath=False)
-def _rotate_into(heading: np.ndarray, px: np.ndarray, py: np.ndarray, vx: np.ndarray, vy: np.ndarray) -> None:
-    """``(vx, vy)[i, k] = R(heading[i]) (px[k], py[k])``."""
-    n = heading.shape[0]
-    cs = np.empty(n)
-    sn = np.empty(n)
-    sincos_into(heading, cs, sn)  # vectorised (scalar math.cos / math.sin cost ~10 ns each)
-    for i in range(n):
-        c = cs[i]
-        s = sn[i]
+def _rotate_into(c: np.ndarray, s: np.ndarray, px: np.ndarray, py: np.ndarray, vx: np.ndarray,
+                 vy: np.ndarray) -> None:
+    """``(vx, vy)[i, k] = R(heading[i]) (px[k], py[k])`` with ``c, s = cos, sin(heading)``."""
+    for i in range(c.shape[0]):
+        ci = c[i]
+        si = s[i]
         for j in range(px.shape[0]):
-            vx[i, j] = c * px[j] - s * py[j]
-            vy[i, j] = s * px[j] + c * py[j]
+            vx[i, j] = ci * px[j] - si * py[j]
+            vy[i, j] = si * px[j] + ci * py[j]
 
 
 def side_table(prefix: str, xy: object, heading: object, cov: object, polygon: object,
@@ -76,7 +73,10 @@ def side_table(prefix: str, xy: object, heading: object, cov: object, polygon: o
         hd_flat = np.require(np.broadcast_to(hd_a, shape).reshape(n), np.float64, ["C", "W"])
         vx = np.empty((n, k))
         vy = np.empty((n, k))
-        _rotate_into(hd_flat, np.ascontiguousarray(px), np.ascontiguousarray(py), vx, vy)
+        # cos and sin in numpy-called compiled code (riskplan.sincos: vectorised; kept out of the
+        # kernel so that numba's cache of this file does not depend on another package's file)
+        c_h, s_h = sincos(hd_flat)
+        _rotate_into(c_h, s_h, np.ascontiguousarray(px), np.ascontiguousarray(py), vx, vy)
     else:
         c = np.cos(hd_a)[..., None]
         s = np.sin(hd_a)[..., None]

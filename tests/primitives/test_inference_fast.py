@@ -77,3 +77,17 @@ def test_load_model_threads_default_and_validation():
     for bad in (0, -1, 1.5, True, "2"):
         with pytest.raises(ValueError, match="threads"):
             load_model(threads=bad)
+
+
+def test_global_states_pass_equals_the_numpy_transformation():
+    from riskplan.primitives.model import _global_states
+
+    rng = np.random.default_rng(3)
+    sm = rng.normal(scale=20.0, size=(257, 5, 31)).astype(np.float32)
+    q = rng.normal(scale=30.0, size=(257, 8))
+    ref = np.empty((257, 31, 5))
+    ref[...] = sm.transpose(0, 2, 1)
+    ref = from_start_frame(ref, q)
+    out = np.empty((257, 31, 5))
+    _global_states(sm, q, np.cos(q[:, 2]), np.sin(q[:, 2]), out)
+    assert np.array_equal(out, ref)  # the same operations in the same order
