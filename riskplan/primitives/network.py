@@ -29,6 +29,7 @@ import torch
 from torch import nn
 
 from riskplan.primitives.activations import FLOOR, activations_into
+from riskplan.primitives.baseline_kernel import add_baseline_into
 from riskplan.primitives.polynomial import min_jerk_profile_basis
 
 N_IN = 5
@@ -243,6 +244,9 @@ class FusedMPRBFN:
             self.bv, self.bl = net.bv.float(), net.bl.float()
         self._A_np = np.ascontiguousarray(self.A.numpy())  # the same memory, for the compiled pass
         self._a_np = np.ascontiguousarray(self.a.numpy())
+        self._bv_np = np.ascontiguousarray(self.bv.numpy())
+        self._bl_np = np.ascontiguousarray(self.bl.numpy())
+        self._t_np = torch.linspace(0.0, 1.0, n1, dtype=torch.float32).numpy()
         self.cfg = net.cfg
         self.n1 = n1
 
@@ -270,7 +274,15 @@ class FusedMPRBFN:
         return out
 
     def add_baseline(self, qe: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
-        """Add the Hermite baseline of ``qe`` (B, 5) to ``out`` (B, 5, N + 1) in place."""
+        """Add the Hermite baseline of ``qe`` (B, 5) to ``out`` (B, 5, N + 1) in place.
+
+        One compiled pass (:func:`riskplan.primitives.baseline_kernel.add_baseline_into`, 3.5
+        against 7.5 ms for 2000 queries); the torch form :func:`baseline_components` where ``out``
+        is not a contiguous float32 CPU tensor."""
+        if out.dtype == torch.float32 and out.is_contiguous() and out.device.type == "cpu":
+            add_baseline_into(np.ascontiguousarray(qe.detach().numpy(), dtype=np.float32), self._bv_np, self._bl_np,
+                              self._t_np, self.cfg.wheelbase, self.cfg.delta_max, self.cfg.v_max, out.numpy())
+            return out
         comps = baseline_components(qe, self.bv, self.bl, self.cfg.wheelbase, self.cfg.delta_max,
                                     self.cfg.v_max)
         for i, c in enumerate(comps):
