@@ -14,6 +14,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ORDER = [
     ("summary.md", "Summary"),
+    ("session21.md", "2026-12-24 (session 21): the ablation table under WaleNet with today's hybrid (issue 13); "
+                     "faster cos/sin, exp, inference and baseline (issue 14)"),
     ("session20.md", "2026-12-24 (session 20): the hybrid's fallback family tracks its primitives (issue 13); "
                      "dev-600 under three predictors"),
     ("session19.md", "2026-12-23 (session 19): benchmark throughput (issue 14, item 6): one load per scenario, "

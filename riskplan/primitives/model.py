@@ -231,7 +231,8 @@ class MPRBFNModel:
         -----
         Runs on :attr:`threads` torch threads (default 1, chosen at :func:`load_model`), whatever
         the process's torch setting, which is restored afterwards. 2000 queries take about 13 ms
-        on one core of this project's machines (BENCHMARKS.md).
+        on one core of the Intel Xeon and 18-19 ms on one core of the AMD EPYC (BENCHMARKS.md,
+        session 21).
         """
         import torch
 
