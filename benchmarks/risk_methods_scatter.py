@@ -47,7 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     def spy(states, pred, ego_sigma, params, method="exact"):
         out = original(states, pred, ego_sigma, params, method)
         if len(states) >= 20:  # the candidate batch of a cycle (not one refined trajectory)
-            p = {m: trajectory_risk(states, pred, ego_sigma, params, m)[0] for m in ("exact", "mahalanobis", "gl21")}
+            # the planner's own method is already in ``out``: only the other two are computed
+            p = {m: out[0] if m == method else trajectory_risk(states, pred, ego_sigma, params, m)[0]
+                 for m in ("exact", "mahalanobis", "gl21")}
             rows.append(np.stack([np.full(len(states), cycle_id[0]), p["exact"], p["mahalanobis"], p["gl21"]], 1))
             cycle_id[0] += 1
         return out
