@@ -25,7 +25,7 @@ from riskplan.planning.cost import cost_terms, road_excess
 from riskplan.planning.fallback import risk_checked_fallback
 from riskplan.planning.refine import RefineConfig, build_refiner, controls_from_states
 from riskplan.planning.registry import register
-from riskplan.planning.risk_eval import footprint_centers, pose_risk, trajectory_risk
+from riskplan.planning.risk_eval import footprint_centers, pose_risk, trajectory_max_risk, trajectory_risk
 from riskplan.planning.sampling import footprint_on_road, sample_goals
 from riskplan.planning.timing import GoalTiming, timed_road
 from riskplan.planning.tracking import track_states
@@ -318,7 +318,16 @@ class HybridPlanner:
         if prev is not None:  # the last plan, shifted: one more candidate, checked like the others
             states = np.concatenate([states, prev[None]], axis=0)
         counts["candidates"] = int(states.shape[0])
-        p_traj, p_steps = trajectory_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)
+        # P_c,zeta of every candidate, evaluating only the pairs that can hold each maximum; the
+        # per-step values only where a discounted measure needs them (computed then, once)
+        p_traj = trajectory_max_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)
+        steps_memo: list[np.ndarray] = []
+
+        def p_steps() -> np.ndarray:
+            if not steps_memo:
+                steps_memo.append(trajectory_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)[1])
+            return steps_memo[0]
+
         self.last_candidates = (states, p_traj)  # for rendering: (M, N + 1, 5) states, (M,) probabilities
         t4 = time.perf_counter()
         timings["risk"] = t4 - t3
@@ -334,7 +343,7 @@ class HybridPlanner:
         # the risk threshold on the trajectory collision probability (paper: candidates are ranked
         # "using a multi-objective cost and a risk threshold"), then the lateral road bounds
         ok = feas.copy()
-        p_thr = self._discounted(p_steps, obs.dt) if cfg.threshold_on == "discounted" else p_traj
+        p_thr = self._discounted(p_steps(), obs.dt) if cfg.threshold_on == "discounted" else p_traj
         if cfg.use_threshold:
             ok &= p_thr <= sc.p_coll_max
         counts["rejected_traj_risk"] = int((feas & ~ok).sum())
@@ -352,7 +361,7 @@ class HybridPlanner:
         # "discounted" the discounted collision probability first, the cost breaking ties
         rank = None
         if degraded and cfg.degraded_rank == "discounted":  # p_thr is that already under threshold_on="discounted"
-            rank = p_thr if cfg.threshold_on == "discounted" else self._discounted(p_steps, obs.dt)
+            rank = p_thr if cfg.threshold_on == "discounted" else self._discounted(p_steps(), obs.dt)
         # the lateral road bounds, relative to where the ego is: a candidate is off the road when
         # it leaves them by more than the ego's footprint already does now (a car starting close
         # to the edge of a narrow lane must not make every candidate "off the road")
@@ -501,7 +510,7 @@ class HybridPlanner:
             else:  # refined_competes: every refined attempt failed only P_coll,max
                 counts["degraded"] = 1
                 counts["refined_competes"] = 1
-                rank = self._discounted(p_steps, obs.dt) if discount else None
+                rank = self._discounted(p_steps(), obs.dt) if discount else None
                 selected = f"refined #{int(idx)} (P = {p_ref:.2e}), {res.status}{late}"
             return self._fallback(obs, road, reason, timings, counts, t0, states, p_traj, terms["total"],
                                   selected=traj, selected_status=selected, feas=feas, rank=rank, tried=failed)
@@ -600,6 +609,16 @@ def _hybrid_rti():
     return HybridPlanner(HybridConfig(refine=RefineConfig(rti_first=True)), name="hybrid-rti")
 
 
+#: Goal states wanted per cycle by ``hybrid-dense`` (ours): 1100 against the default 900, for a
+#: median of at least 800 candidates per cycle (issue 14, item 1: "sample more where the grid
+#: gives fewer").
+DENSE_MIN_GOALS = 1100
+
+
+def _hybrid_dense():
+    return HybridPlanner(HybridConfig(sampling=SamplingConfig(min_goals=DENSE_MIN_GOALS)), name="hybrid-dense")
+
+
 def _hybrid_refined_competes():
     return HybridPlanner(HybridConfig(refined_competes=True), name="hybrid-refined-competes")
 
@@ -617,3 +636,4 @@ register("hybrid-domain-first", _hybrid_domain_first)  # opt-in (SamplingConfig.
 register("hybrid-topup", _hybrid_topup)  # opt-in goal top-up (SamplingConfig.top_up), to be measured
 register("hybrid-rti", _hybrid_rti)  # opt-in: the first SQP step kept where within the limits (RefineConfig.rti_first)
 register("hybrid-fallback-cost", _hybrid_fallback_cost)  # opt-in: acceptable fallback options ranked by cost
+register("hybrid-dense", _hybrid_dense)  # opt-in: more goal states per cycle (min_goals 1100), to be measured

@@ -54,18 +54,50 @@ def pose_risk(xy: np.ndarray, theta: np.ndarray, pred: Predictions, step: int, e
     -------
     (G,) probabilities
     """
-    collision_probability = _probability_fn(method)
     g = xy.shape[0]
     if pred.n_obstacles == 0 or g == 0:
         return np.zeros(g)
     step = min(step, pred.n_steps - 1)
     obs_xy = np.where(pred.valid[:, step, None], pred.xy[:, step], _FAR)
     c = footprint_centers(xy, theta, params)
-    p = collision_probability(
-        c[:, None], theta[:, None], (ego_sigma**2) * np.eye(2), np.array(params.size),
-        obs_xy[None], pred.heading[None, :, step], pred.cov[None, :, step], pred.size[None],
-        validate=False)
-    return p.max(axis=1)
+    args = (c[:, None], theta[:, None], (ego_sigma**2) * np.eye(2), np.array(params.size),
+            obs_xy[None], pred.heading[None, :, step], pred.cov[None, :, step], pred.size[None])
+    if method == "exact":  # only the pairs that can hold the maximum are evaluated
+        from riskplan.risk import collision_probability_max
+
+        return collision_probability_max(*args, n_reduce=1, validate=False)
+    return _probability_fn(method)(*args, validate=False).max(axis=1)
+
+
+def _trajectory_args(states: np.ndarray, pred: Predictions, ego_sigma: float, params: VehicleParams):
+    """Broadcast arguments (C, K - 1, M) of the pair probabilities of ``states`` (C, N + 1, 5),
+    K = min(N + 1, prediction steps)."""
+    k = min(states.shape[1], pred.n_steps)
+    x = states[:, 1:k]
+    centers = footprint_centers(x[..., :2], x[..., 4], params)
+    obs_xy = np.where(pred.valid[:, 1:k, None], pred.xy[:, 1:k], _FAR)  # (M, K-1, 2)
+    return (centers[:, :, None], x[:, :, None, 4], (ego_sigma**2) * np.eye(2), np.array(params.size),
+            np.swapaxes(obs_xy, 0, 1)[None], pred.heading[:, 1:k].T[None], np.swapaxes(pred.cov[:, 1:k], 0, 1)[None],
+            pred.size[None, None])
+
+
+def trajectory_max_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
+                        params: VehicleParams = BMW_320I, method: str = "exact") -> np.ndarray:
+    """P_c,zeta (C,) of :func:`trajectory_risk` without the per-step values.
+
+    With ``method="exact"`` only the pairs whose rigorous upper bound exceeds the largest
+    probability found so far are evaluated (:func:`riskplan.risk.collision_probability_max`);
+    the result equals ``trajectory_risk(...)[0]`` within the pair error budget (1e-12).
+    """
+    c = states.shape[0]
+    if pred.n_obstacles == 0 or c == 0 or min(states.shape[1], pred.n_steps) < 2:
+        return trajectory_risk(states, pred, ego_sigma, params, method)[0]
+    if method != "exact":
+        return trajectory_risk(states, pred, ego_sigma, params, method)[0]
+    from riskplan.risk import collision_probability_max
+
+    return collision_probability_max(*_trajectory_args(states, pred, ego_sigma, params), n_reduce=2,
+                                     validate=False)
 
 
 def trajectory_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
@@ -87,13 +119,7 @@ def trajectory_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
     if pred.n_obstacles == 0:
         return np.zeros(c), np.zeros((c, n1 - 1))
     k = min(n1, pred.n_steps)
-    x = states[:, 1:k]
-    centers = footprint_centers(x[..., :2], x[..., 4], params)
-    obs_xy = np.where(pred.valid[:, 1:k, None], pred.xy[:, 1:k], _FAR)  # (M, K-1, 2)
-    p = collision_probability(
-        centers[:, :, None], x[:, :, None, 4], (ego_sigma**2) * np.eye(2), np.array(params.size),
-        np.swapaxes(obs_xy, 0, 1)[None], pred.heading[:, 1:k].T[None], np.swapaxes(pred.cov[:, 1:k], 0, 1)[None],
-        pred.size[None, None], validate=False)
+    p = collision_probability(*_trajectory_args(states, pred, ego_sigma, params), validate=False)
     p_steps = p.max(axis=-1)
     if k < n1:
         p_steps = np.concatenate([p_steps, np.repeat(p_steps[:, -1:], n1 - k, axis=1)], axis=1)

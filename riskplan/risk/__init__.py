@@ -4,6 +4,7 @@ Public API
 ----------
 collision_probability          exact, rectangles centred at their positions (fused numba kernel)
 collision_probability_polygon  exact, general convex footprints (e.g. referenced at the rear axle)
+collision_probability_max      exact, the largest over trailing axes, evaluating only the pairs that can hold it
 trajectory_collision_probability / aggregate_steps   max over steps (P_c,zeta) or union 1 - prod(1 - p)
 mahalanobis_distance, mahalanobis_probability        the ranking-style approximation (comparison)
 gauss_legendre_probability     the published 21-node Gauss-Legendre edge quadrature (comparison)
@@ -24,7 +25,7 @@ when any of its sources changes (:mod:`riskplan.risk.cache_guard`).
 from .aggregate import aggregate_steps, trajectory_collision_probability
 from .approx import gauss_legendre_probability, mahalanobis_distance, mahalanobis_probability
 from .cache_guard import refresh as _refresh_cache
-from .exact import DEFAULT_PRUNE_TOL, collision_probability, collision_probability_polygon
+from .exact import DEFAULT_PRUNE_TOL, collision_probability, collision_probability_max, collision_probability_polygon
 from .footprint import rectangle_polygon
 from .minkowski import minkowski_collision_region
 from .montecarlo import monte_carlo_probability, polygons_overlap
@@ -37,6 +38,7 @@ __all__ = [
     "DEFAULT_PRUNE_TOL",
     "aggregate_steps",
     "collision_probability",
+    "collision_probability_max",
     "collision_probability_polygon",
     "gauss_legendre_probability",
     "mahalanobis_distance",

@@ -7,12 +7,13 @@ import math
 import numpy as np
 
 from .footprint import rectangle_polygon
+from .group_max import group_max_kernel
 from .kernel import METHOD_EXACT, pair_kernel, pair_kernel_threads
 from .owens_t import D2_CUT
 from .prepare import pair_layout, prune_sigmas, side_table
 from .validate import as_array, check_size
 
-__all__ = ["collision_probability", "collision_probability_polygon", "DEFAULT_PRUNE_TOL"]
+__all__ = ["collision_probability", "collision_probability_max", "collision_probability_polygon", "DEFAULT_PRUNE_TOL"]
 
 #: Absolute error budget per pair: pairs whose rigorous upper bound is below it are set to 0
 #: without evaluation, and the evaluation itself is accurate to a small fraction of it. 1e-12 is
@@ -146,3 +147,48 @@ def collision_probability(
     ego = side_table("ego", ego_xy, ego_heading, ego_cov, ep, "ego_size", validate, polygon_checked=True)
     obs = side_table("obs", obs_xy, obs_heading, obs_cov, op, "obs_size", validate, polygon_checked=True)
     return _run(METHOD_EXACT, ego, obs, prune, prune_tol, threads)
+
+
+def collision_probability_max(
+    ego_xy: np.ndarray, ego_heading: np.ndarray, ego_cov: np.ndarray, ego_size: np.ndarray,
+    obs_xy: np.ndarray, obs_heading: np.ndarray, obs_cov: np.ndarray, obs_size: np.ndarray,
+    *, n_reduce: int, validate: bool = True, prune_tol: float = DEFAULT_PRUNE_TOL,
+    return_evaluated: bool = False,
+):
+    """The largest exact collision probability over the trailing ``n_reduce`` batch axes.
+
+    Equal, within ``prune_tol``, to ``collision_probability(...)`` followed by ``max`` over those
+    axes, but only the pairs whose rigorous upper bound exceeds the largest probability found so
+    far are evaluated (:mod:`riskplan.risk.group_max`): for ``P_c,zeta`` of many candidates (axes
+    steps and obstacles) typically a quarter of them.
+
+    Parameters
+    ----------
+    ego_xy ... obs_size : as :func:`collision_probability` (rectangles centred at the positions)
+    n_reduce : how many trailing axes of the broadcast batch shape are reduced (>= 1)
+    validate, prune_tol : as :func:`collision_probability`
+    return_evaluated : also return the number of pairs evaluated
+
+    Returns
+    -------
+    ndarray of the broadcast batch shape without its last ``n_reduce`` axes, values in [0, 1]
+    (and the evaluated pair count if ``return_evaluated``). A group without pairs gives 0.
+    """
+    ep, op = _size_polygons(ego_size, obs_size, validate)
+    ego = side_table("ego", ego_xy, ego_heading, ego_cov, ep, "ego_size", validate, polygon_checked=True)
+    obs = side_table("obs", obs_xy, obs_heading, obs_cov, op, "obs_size", validate, polygon_checked=True)
+    shape, shp, est, ost = pair_layout(ego, obs)
+    if isinstance(n_reduce, bool) or not isinstance(n_reduce, (int, np.integer)) or not 1 <= n_reduce <= len(shape):
+        raise ValueError(f"n_reduce: expected an integer in [1, {len(shape)}] (the batch has {len(shape)} axes), "
+                         f"got {n_reduce!r}")
+    kept = tuple(shape[: len(shape) - n_reduce])
+    n_group = int(np.prod(shape[len(shape) - n_reduce:]))
+    out = np.zeros(int(np.prod(kept)))
+    evaluated = np.zeros(1, dtype=np.int64)
+    if n_group and out.size:
+        x = prune_sigmas(prune_tol)
+        fast, d2_cut = error_budget(prune_tol)
+        group_max_kernel(n_group, shp, est, ost, ego.xy, ego.cov, ego.vx, ego.vy, ego.rad, obs.xy, obs.cov,
+                         obs.vx, obs.vy, obs.rad, x, fast, d2_cut, out, evaluated)
+    out = out.reshape(kept)
+    return (out, int(evaluated[0])) if return_evaluated else out

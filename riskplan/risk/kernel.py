@@ -27,6 +27,31 @@ JITTER_REL = 1e-14
 JITTER_ABS = 1e-20
 
 
+@nb.njit(cache=True, fastmath=False, inline="always")
+def pair_value(ie: int, io: int, method: int, mux: float, muy: float, s11: float, s12: float, s22: float,
+               eps: float, evx: np.ndarray, evy: np.ndarray, ovx: np.ndarray, ovy: np.ndarray, cx: np.ndarray,
+               cy: np.ndarray, fast: bool, d2_cut: float) -> float:
+    """Probability of one pair: Minkowski sum of ego row ``ie`` and obstacle row ``io``, whitened by
+    the Cholesky factor of the (jittered) relative covariance, and its polygon mass. ``cx, cy`` are
+    scratch arrays of ``K_e + K_o`` entries."""
+    l11 = math.sqrt(s11)
+    l21 = s12 / l11
+    dd = s22 - l21 * l21
+    if dd < eps:
+        dd = eps
+    l22 = math.sqrt(dd)
+    i11 = 1.0 / l11
+    i22 = 1.0 / l22
+    n = merge_into(evx[ie], evy[ie], ovx[io], ovy[io], cx, cy)
+    for v in range(n):
+        z0 = (cx[v] - mux) * i11
+        cy[v] = (cy[v] - muy - l21 * z0) * i22
+        cx[v] = z0
+    if method == METHOD_EXACT:
+        return polygon_mass(cx, cy, n, fast, d2_cut)
+    return gl_polygon_mass(cx, cy, n)
+
+
 @nb.njit(cache=True, fastmath=False)
 def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.ndarray,
                 o_strides: np.ndarray, exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray, evy: np.ndarray,
@@ -71,23 +96,8 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
         if skip:
             out[k] = 0.0
         else:
-            l11 = math.sqrt(s11)
-            l21 = s12 / l11
-            dd = s22 - l21 * l21
-            if dd < eps:
-                dd = eps
-            l22 = math.sqrt(dd)
-            i11 = 1.0 / l11
-            i22 = 1.0 / l22
-            n = merge_into(evx[ie], evy[ie], ovx[io], ovy[io], cx, cy)
-            for v in range(n):
-                z0 = (cx[v] - mux) * i11
-                cy[v] = (cy[v] - muy - l21 * z0) * i22
-                cx[v] = z0
-            if method == METHOD_EXACT:
-                out[k] = polygon_mass(cx, cy, n, fast, d2_cut)
-            else:
-                out[k] = gl_polygon_mass(cx, cy, n)
+            out[k] = pair_value(ie, io, method, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy,
+                                fast, d2_cut)
         # advance the multi-index (C order)
         ax = nd - 1
         while ax >= 0:

@@ -1,0 +1,156 @@
+"""The largest pair probability of each group of pairs, evaluating only the pairs that can hold it.
+
+The planner needs the trajectory collision probability ``P_c,zeta = max_{k, m} P(k, m)`` over the
+steps ``k`` and obstacles ``m`` of each candidate (and the maximum over obstacles of each goal
+pose), not every pair. For every pair a rigorous upper bound is cheap: with ``r = p_o - p_e ~
+N(mu, S)``, ``u = mu / |mu|`` and ``h_C(u)`` the support function of the collision region ``C =
+E (+) (-O)`` along ``u`` (``max_i e_i . u + max_j (-o_j . u)`` over the rotated footprint
+vertices), ``r in C`` implies ``u . r <= h_C(u)``, and ``u . r ~ N(|mu|, u^T S u)``, so
+
+    P(r in C) <= Q(z),   z = (|mu| - h_C(u)) / sqrt(u^T S u),   Q = 1 - Phi
+
+(``Q(z) = 1`` is used where ``|mu| <= h_C(u)``). This is the kernel's pruning bound with the
+support function in place of the sum of the circumradii, which is tighter wherever the vehicles
+are side by side rather than nose to tail. Per group, the pairs whose bound is below the error
+budget are dropped (as the pair kernel's pruning does), the rest are evaluated in order of
+decreasing bound, and the loop stops at the first pair whose bound does not exceed the largest
+probability found so far: every pair left then has ``P <= Q(z) <= max``. The result is the
+maximum of :func:`riskplan.risk.kernel.pair_kernel`'s output over the group, within the same
+error budget (``prune_tol`` per pair; exactly equal wherever that maximum exceeds the budget and
+the bound separates the pairs, which is the common case: ``tests/risk/test_group_max.py``).
+
+On the planner's batches (constant-velocity and WaleNet predictions, hundreds of candidates x 30
+steps x the scenario's obstacles) 20-25 % of the pairs that pass the pair kernel's pruning need an
+evaluation (BENCHMARKS.md, session 22).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .kernel import JITTER_ABS, JITTER_REL, METHOD_EXACT, pair_value
+
+_INV_SQRT2 = 1.0 / math.sqrt(2.0)
+_NEG_BIG = -1e300  # z of a pair whose bound is 1 (|mu| <= h_C(u))
+
+
+@nb.njit(cache=True, fastmath=False, inline="always")
+def _bound_z(mux: float, muy: float, s11: float, s12: float, s22: float, evx: np.ndarray, evy: np.ndarray,
+             ovx: np.ndarray, ovy: np.ndarray) -> float:
+    """``z`` of the bound ``P <= Q(z)`` of one pair (module docstring); ``evx, evy`` / ``ovx, ovy``
+    the (K,) rotated vertices of the ego / obstacle row."""
+    m2 = mux * mux + muy * muy
+    if m2 == 0.0:
+        return _NEG_BIG
+    d = math.sqrt(m2)
+    ux = mux / d
+    uy = muy / d
+    he = -math.inf
+    for i in range(evx.shape[0]):
+        t = evx[i] * ux + evy[i] * uy
+        if t > he:
+            he = t
+    ho = -math.inf
+    for j in range(ovx.shape[0]):
+        t = -(ovx[j] * ux + ovy[j] * uy)
+        if t > ho:
+            ho = t
+    gap = d - he - ho
+    if gap <= 0.0:
+        return _NEG_BIG
+    su2 = ux * ux * s11 + 2.0 * ux * uy * s12 + uy * uy * s22
+    return gap / math.sqrt(su2)
+
+
+@nb.njit(cache=True, fastmath=False)
+def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_strides: np.ndarray,
+                     exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray, evy: np.ndarray, erad: np.ndarray,
+                     oxy: np.ndarray, ocov: np.ndarray, ovx: np.ndarray, ovy: np.ndarray, orad: np.ndarray,
+                     x_prune: float, fast: bool,
+                     d2_cut: float, out: np.ndarray, evaluated: np.ndarray) -> None:
+    """``out[g]`` = the largest exact pair probability of group ``g`` (one thread).
+
+    The flat C-order batch over ``shape`` (strides as in :func:`riskplan.risk.kernel.pair_kernel`)
+    is cut into ``out.shape[0]`` consecutive groups of ``n_group`` pairs (the trailing axes).
+    ``erad, orad``: the largest vertex distances of the rows (the pair kernel's cheaper radius
+    bound is tried first). ``x_prune``: pairs with ``z >= x_prune`` (``Q(z)`` below the error
+    budget) are not evaluated;
+    ``fast``, ``d2_cut``: the Owen's T rules of the budget. ``evaluated[0]`` receives the number of
+    pairs whose probability was computed.
+    """
+    nd = shape.shape[0]
+    idx = np.zeros(max(nd, 1), dtype=np.int64)
+    ke = evx.shape[1]
+    ko = ovx.shape[1]
+    cx = np.empty(ke + ko)
+    cy = np.empty(ke + ko)
+    zs = np.empty(n_group)
+    ies = np.empty(n_group, dtype=np.int64)
+    ios = np.empty(n_group, dtype=np.int64)
+    ie = 0
+    io = 0
+    n_eval = 0
+    x2 = x_prune * x_prune
+    for g in range(out.shape[0]):
+        n = 0
+        for _ in range(n_group):
+            mux = oxy[io, 0] - exy[ie, 0]
+            muy = oxy[io, 1] - exy[ie, 1]
+            s11 = ecov[ie, 0] + ocov[io, 0]
+            s12 = ecov[ie, 1] + ocov[io, 1]
+            s22 = ecov[ie, 2] + ocov[io, 2]
+            eps = JITTER_REL * (s11 + s22) + JITTER_ABS
+            s11 += eps
+            s22 += eps
+            # the pair kernel's radius bound first (no support function, no division)
+            m2 = mux * mux + muy * muy
+            rr = erad[ie] + orad[io]
+            z = x_prune
+            if m2 > rr * rr:
+                d = math.sqrt(m2) - rr
+                if d * d * m2 < x2 * (mux * mux * s11 + 2.0 * mux * muy * s12 + muy * muy * s22):
+                    z = _bound_z(mux, muy, s11, s12, s22, evx[ie], evy[ie], ovx[io], ovy[io])
+            else:
+                z = _bound_z(mux, muy, s11, s12, s22, evx[ie], evy[ie], ovx[io], ovy[io])
+            if z < x_prune:
+                zs[n] = z
+                ies[n] = ie
+                ios[n] = io
+                n += 1
+            # advance the multi-index (C order)
+            ax = nd - 1
+            while ax >= 0:
+                idx[ax] += 1
+                ie += e_strides[ax]
+                io += o_strides[ax]
+                if idx[ax] < shape[ax]:
+                    break
+                ie -= e_strides[ax] * shape[ax]
+                io -= o_strides[ax] * shape[ax]
+                idx[ax] = 0
+                ax -= 1
+        best = 0.0
+        if n > 0:
+            order = np.argsort(zs[:n])          # decreasing bound
+            for t in range(n):
+                j = order[t]
+                if 0.5 * math.erfc(zs[j] * _INV_SQRT2) <= best:
+                    break                       # this pair and every later one: P <= bound <= best
+                a = ies[j]
+                b = ios[j]
+                mux = oxy[b, 0] - exy[a, 0]
+                muy = oxy[b, 1] - exy[a, 1]
+                s11 = ecov[a, 0] + ocov[b, 0]
+                s12 = ecov[a, 1] + ocov[b, 1]
+                s22 = ecov[a, 2] + ocov[b, 2]
+                eps = JITTER_REL * (s11 + s22) + JITTER_ABS
+                p = pair_value(a, b, METHOD_EXACT, mux, muy, s11 + eps, s12, s22 + eps, eps, evx, evy, ovx,
+                               ovy, cx, cy, fast, d2_cut)
+                n_eval += 1
+                if p > best:
+                    best = p
+        out[g] = best
+    evaluated[0] = n_eval
