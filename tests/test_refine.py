@@ -121,3 +121,27 @@ def test_rti_first_keeps_the_first_step_only_within_the_limits():
             assert "after the first step" in b.status and b.iterations > 1
             np.testing.assert_allclose(b.states, a.states, atol=1e-3)
     assert kinds == {"first", "iterated"}, kinds
+
+
+@pytest.mark.parametrize("v, offset", [(10.0, 3.5), (20.0, -2.0), (4.0, 1.0), (15.0, 0.5)])
+def test_condensed_qp_and_hpipm_presets_reach_the_same_refinement(v, offset):
+    """The default partial condensing (5 stages) solves the same QPs as no condensing (the horizon);
+    HPIPM's SPEED preset (the default) and its BALANCE preset reach the same SQP solution within the
+    tolerance; IPOPT is the oracle."""
+    x0, ref = _lane_change(v, offset)
+    base = RefineConfig(tol=1e-9, max_iter=100)
+    plain = AcadosRefiner(RefineConfig(tol=1e-9, max_iter=100, qp_cond_n=30)).refine(x0, ref)
+    cond = AcadosRefiner(base).refine(x0, ref)
+    balance = AcadosRefiner(RefineConfig(tol=1e-9, max_iter=100, hpipm_mode="BALANCE")).refine(x0, ref)
+    ipopt = CasadiRefiner(base, solver="ipopt").refine(x0, ref)
+    assert plain.success and cond.success and balance.success and ipopt.success
+    np.testing.assert_allclose(cond.states, plain.states, atol=1e-9)
+    np.testing.assert_allclose(balance.states, ipopt.states, atol=1e-6)
+    np.testing.assert_allclose(cond.states, ipopt.states, atol=1e-6)
+
+
+def test_bad_qp_settings_are_refused():
+    with pytest.raises(ValueError, match="qp_cond_n"):
+        AcadosRefiner(RefineConfig(qp_cond_n=0))
+    with pytest.raises(ValueError, match="hpipm_mode"):
+        AcadosRefiner(RefineConfig(hpipm_mode="FAST"))

@@ -304,7 +304,7 @@ class HybridPlanner:
         goals, q = goals.subset(np.flatnonzero(keep)), q[keep]
         # one batched query; what is outside the domain, or whose output breaks the vehicle limits,
         # is dropped, never used
-        states, inside = self.model.predict(q, out_of_domain="ignore", return_mask=True)
+        states, inside = self.model.predict(q, out_of_domain="nan", return_mask=True)
         counts["rejected_domain"] = dropped_outside + int((~inside).sum())
         states = states[inside]
         t3 = time.perf_counter()

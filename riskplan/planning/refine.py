@@ -72,6 +72,14 @@ class RefineConfig:
         primitive) when its re-simulated trajectory is within the vehicle limits, and iterate on to
         ``tol`` from there otherwise (ours; off by default). On 400 domain samples the first step was
         within the limits for 69 %, 2.5 mm (median) from the converged solution (p95 3 cm).
+    qp_cond_n : stages of the partially condensed QP that HPIPM solves (ours: 5; acados' default
+        is the horizon, no condensing): the same QPs, solved in less time (on 300 primitives the
+        refined trajectories equal those without condensing to 1e-14 m, median; max 1.7 mm)
+    hpipm_mode : HPIPM's interior-point preset (ours: "SPEED"; acados' default "BALANCE"; "ROBUST"
+        and "SPEED_ABS" are accepted too, SPEED_ABS failed every refinement here). With both
+        settings the refinement of 400 primitives took a median of 1.21-1.28 against 3.29-3.45 ms
+        (p95 4.7-5.3 against 22-26 ms) and succeeded for 97.2 against 96.2 %; its trajectories
+        moved by about 1e-5 m (median) from the BALANCE solutions (BENCHMARKS.md, session 22)
     """
 
     horizon_steps: int = 30
@@ -89,6 +97,8 @@ class RefineConfig:
     levenberg_marquardt: float = 0.0
     nlp_solver: str = "SQP"
     rti_first: bool = False
+    qp_cond_n: int = 5
+    hpipm_mode: str = "SPEED"
 
 
 @dataclass
@@ -173,13 +183,24 @@ def apply_vehicle_constraints(ocp, params: VehicleParams, slack_weight: float, t
 
 def apply_sqp_options(opts, n: int, dt: float, max_iter: int, hessian: str = "EXACT",
                       globalization: str = "FIXED_STEP", levenberg_marquardt: float = 0.0,
-                      tol: float | None = None, nlp_solver: str = "SQP") -> None:
-    """SQP with HPIPM (partial condensing) and ERK RK4, one step per interval (the numpy scheme)."""
+                      tol: float | None = None, nlp_solver: str = "SQP", qp_cond_n: int | None = None,
+                      hpipm_mode: str | None = None) -> None:
+    """SQP with HPIPM (partial condensing) and ERK RK4, one step per interval (the numpy scheme).
+
+    ``qp_cond_n`` / ``hpipm_mode``: condensed horizon and HPIPM preset (None: acados' defaults)."""
     opts.tf = n * dt
     opts.integrator_type = "ERK"
     opts.sim_method_num_stages = 4
     opts.sim_method_num_steps = 1
     opts.qp_solver = "PARTIAL_CONDENSING_HPIPM"
+    if qp_cond_n is not None:
+        if not 1 <= int(qp_cond_n) <= n:
+            raise ValueError(f"qp_cond_n must lie in [1, {n}], got {qp_cond_n}")
+        opts.qp_solver_cond_N = int(qp_cond_n)
+    if hpipm_mode is not None:
+        if hpipm_mode not in ("BALANCE", "SPEED", "ROBUST", "SPEED_ABS"):
+            raise ValueError(f"hpipm_mode must be BALANCE, SPEED, ROBUST or SPEED_ABS, got {hpipm_mode!r}")
+        opts.hpipm_mode = hpipm_mode
     opts.hessian_approx = hessian
     if hessian == "EXACT":
         opts.regularize_method = "PROJECT"
@@ -243,7 +264,8 @@ class AcadosRefiner:
         apply_vehicle_constraints(ocp, params, config.slack_weight, terminal_bounds=True)
         ocp.constraints.x0 = np.zeros(6)
         apply_sqp_options(ocp.solver_options, n, config.dt, config.max_iter, config.hessian,
-                          config.globalization, config.levenberg_marquardt, config.tol, config.nlp_solver)
+                          config.globalization, config.levenberg_marquardt, config.tol, config.nlp_solver,
+                          config.qp_cond_n, config.hpipm_mode)
         ocp.solver_options.integrator_type = "DISCRETE"
         key = repr((config, params, ELLIPSE_MAX, "v2-jerk"))
         with contextlib.redirect_stdout(io.StringIO()):

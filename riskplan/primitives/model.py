@@ -217,7 +217,7 @@ class MPRBFNModel:
         q : (N, 8) or (8,) [x0, y0, theta0, v0, delta0, xf, yf, thetaf] [m, m, rad, m/s, rad, m, m, rad]
         out_of_domain : what to do with queries outside the training domain: "warn" (default;
             an :class:`OutOfDomainWarning` with their count, predictions still returned),
-            "nan" (their rows are NaN), "raise" (ValueError) or "ignore" (mask only)
+            "nan" (their rows are NaN and the network is not run for them), "raise" (ValueError) or "ignore" (mask only)
         return_mask : also return the validity mask: in the training domain AND the output within
             the vehicle limits (:func:`within_limits`); planners drop the rest
 
@@ -250,15 +250,22 @@ class MPRBFNModel:
                 raise ValueError(msg)
             if out_of_domain == "warn":
                 warnings.warn(msg, OutOfDomainWarning, stacklevel=2)
-        with torch_threads(self.threads), torch.inference_mode():
-            sm = self._fused.state_major(torch.from_numpy(qe.astype(np.float32))).numpy()
-        out = np.empty((len(q), sm.shape[2], sm.shape[1]))
-        if np.any(q[:, :3]):
-            # float32 -> float64, transposed and moved to the frame of q, in one compiled pass
-            _global_states(sm, q, np.cos(q[:, 2]), np.sin(q[:, 2]), out)
-        else:
-            out[...] = sm.transpose(0, 2, 1)  # float32 -> float64 in the same pass
-        if n_out and out_of_domain == "nan":
+        # with "nan" the rows outside the domain are not computed at all (the planner's case)
+        rows = np.flatnonzero(mask) if n_out and out_of_domain == "nan" else None
+        qr, qer = (q, qe) if rows is None else (q[rows], qe[rows])
+        out = np.empty((len(q), self.n_steps + 1, 5))
+        if len(qr):
+            with torch_threads(self.threads), torch.inference_mode():
+                sm = self._fused.state_major(torch.from_numpy(qer.astype(np.float32))).numpy()
+            dst = out if rows is None else np.empty((len(qr), sm.shape[2], sm.shape[1]))
+            if np.any(qr[:, :3]):
+                # float32 -> float64, transposed and moved to the frame of q, in one compiled pass
+                _global_states(sm, qr, np.cos(qr[:, 2]), np.sin(qr[:, 2]), dst)
+            else:
+                dst[...] = sm.transpose(0, 2, 1)  # float32 -> float64 in the same pass
+            if rows is not None:
+                out[rows] = dst
+        if rows is not None:
             out[~mask] = np.nan
         if return_mask:
             self.last_within_limits = within_limits(out, self.domain.vehicle)

@@ -71,3 +71,30 @@ def test_shipped_model_accuracy_against_real_ocp_solutions(model):
     err = np.hypot(*(pred[..., :2] - np.array(refs)[..., :2]).transpose(2, 0, 1))
     assert err.mean() <= 0.15, err.mean()
     assert np.percentile(err.max(1), 90) <= 1.0
+
+
+def test_nan_rows_are_not_computed_and_the_others_unchanged(model):
+    """``out_of_domain="nan"`` runs the network on the in-domain rows only (the planner's call):
+    their states equal those of the full batch, the others are NaN and masked."""
+    rng = np.random.default_rng(12)
+    q = model.domain.sample(700, rng)
+    # the same queries seen from another frame (start and goal moved together)
+    phi, tx, ty = 0.7, 30.0, -12.0
+    c, sn = np.cos(phi), np.sin(phi)
+    q[:, 0], q[:, 1] = tx + c * q[:, 0] - sn * q[:, 1], ty + sn * q[:, 0] + c * q[:, 1]
+    q[:, 5], q[:, 6] = tx + c * q[:, 5] - sn * q[:, 6], ty + sn * q[:, 5] + c * q[:, 6]
+    q[:, 2] += phi
+    q[:, 7] += phi
+    far = rng.random(700) < 0.3
+    q[far, 5] += 200.0                       # goals far beyond the domain's reach (or too fast a start)
+    q[far, 3] = np.where(rng.random(far.sum()) < 0.5, 40.0, q[far, 3])
+    full, mask_full = model.predict(q, out_of_domain="ignore", return_mask=True)
+    dom = model.last_in_domain.copy()
+    assert 0 < (~dom).sum() and dom.sum() > 300
+    got, mask = model.predict(q, out_of_domain="nan", return_mask=True)
+    np.testing.assert_array_equal(mask, mask_full)
+    assert np.isnan(got[~dom]).all()
+    np.testing.assert_allclose(got[dom], full[dom], rtol=0, atol=1e-5)
+    # none in the domain: all NaN, nothing computed
+    none, m0 = model.predict(q[far][:5], out_of_domain="nan", return_mask=True)
+    assert np.isnan(none).all() and not m0.any()
