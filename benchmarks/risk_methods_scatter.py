@@ -42,25 +42,25 @@ def main(argv: list[str] | None = None) -> int:
 
     rows: list[np.ndarray] = []
     cycle_id = [0]
-    original = hy.trajectory_risk
+    original = hy.trajectory_max_risk  # the planner's candidate batch goes through it
 
     def spy(states, pred, ego_sigma, params, method="exact"):
         out = original(states, pred, ego_sigma, params, method)
-        if len(states) >= 20:  # the candidate batch of a cycle (not one refined trajectory)
+        if len(states) >= 20:  # the candidate batch of a cycle
             # the planner's own method is already in ``out``: only the other two are computed
-            p = {m: out[0] if m == method else trajectory_risk(states, pred, ego_sigma, params, m)[0]
+            p = {m: out if m == method else trajectory_risk(states, pred, ego_sigma, params, m)[0]
                  for m in ("exact", "mahalanobis", "gl21")}
             rows.append(np.stack([np.full(len(states), cycle_id[0]), p["exact"], p["mahalanobis"], p["gl21"]], 1))
             cycle_id[0] += 1
         return out
 
-    hy.trajectory_risk = spy
+    hy.trajectory_max_risk = spy
     folder = Path(args.scenarios)
     for name in args.names.split(","):
         res = simulate(load_scenario(folder / f"{name}.xml"), build_planner(args.planner),
                        build_predictor(args.predictor), SimConfig(check_feasibility=False))
         print(f"{name}: {res.outcome} ({res.detail}), {cycle_id[0]} cycles so far", file=sys.stderr)
-    hy.trajectory_risk = original
+    hy.trajectory_max_risk = original
     data = np.concatenate(rows)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

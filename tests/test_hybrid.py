@@ -522,7 +522,11 @@ def test_an_ablation_variant_uses_its_risk_model_in_every_stage(tmp_path, model,
     from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
 
     used = []
-    real_traj, real_pose = hy.trajectory_risk, hy.pose_risk
+    real_traj, real_pose, real_max = hy.trajectory_risk, hy.pose_risk, hy.trajectory_max_risk
+
+    def cand(*a, **k):
+        used.append(("candidates", a[4] if len(a) > 4 else k.get("method")))
+        return real_max(*a, **k)
 
     def traj(*a, **k):
         used.append(("trajectory", a[4] if len(a) > 4 else k.get("method")))
@@ -534,6 +538,7 @@ def test_an_ablation_variant_uses_its_risk_model_in_every_stage(tmp_path, model,
 
     monkeypatch.setattr(hy, "trajectory_risk", traj)
     monkeypatch.setattr(hy, "pose_risk", pose)
+    monkeypatch.setattr(hy, "trajectory_max_risk", cand)
     sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
                                              + np.outer(np.arange(120), [1.0, 0, 0, 0])])
     pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
@@ -541,7 +546,7 @@ def test_an_ablation_variant_uses_its_risk_model_in_every_stage(tmp_path, model,
     cfg = HybridConfig(risk_method=method, sampling=SamplingConfig(p_coll_max=1e-6, min_goals=0))
     res = HybridPlanner(cfg, model=model).plan(obs)
     assert "above P_coll,max" in res.status and res.counts["fallback_options"] >= 12  # the fallback ran
-    assert {kind for kind, _ in used} == {"goal", "trajectory"}
+    assert {kind for kind, _ in used} == {"goal", "candidates", "trajectory"}
     assert {m for _, m in used} == {method}
 
 

@@ -15,7 +15,7 @@ DEFAULT_SCENARIO = _PACKAGE_SCENARIO
 RENDER_FORMATS = (".gif", ".mp4")
 PLANNERS = ("hybrid, rbfn-only, mpc-only, frenetix, follow; variants: hybrid-timed, hybrid-mahalanobis, "
             "hybrid-gl21, hybrid-no-threshold, hybrid-topup, hybrid-refined-competes, "
-            "hybrid-domain-first, hybrid-risk-refine, hybrid-rti, hybrid-fallback-cost")
+            "hybrid-domain-first, hybrid-risk-refine, hybrid-rti, hybrid-fallback-cost, hybrid-dense")
 """The registry's planner names (riskplan.planning.registry; kept as text so that --help imports no planner)."""
 PREDICTORS = "ground-truth, ground-truth-growing, constant-velocity, wale-net"
 """riskplan.scenario.prediction.PREDICTORS, as text."""
