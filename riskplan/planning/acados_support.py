@@ -69,10 +69,13 @@ def build_ocp_solver(ocp, key: str, verbose: bool = False):
     Parameters
     ----------
     ocp : acados_template.AcadosOcp, fully described (model, dims, cost, constraints, options)
-    key : a string that determines the problem definition (hashed into the cache folder name)
+    key : a string that determines the problem definition (hashed into the cache folder name,
+        with the location of the acados install, so that each environment builds its own)
     """
     at = template()
-    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    # the generated library links the acados install it was built with (by the path acados_template
+    # is imported from): another environment must not load it (a removed one left OSError behind)
+    digest = hashlib.sha256(f"{key}|{os.path.abspath(at.__file__)}".encode()).hexdigest()[:16]
     folder = cache_dir() / "acados" / f"{ocp.model.name}_{digest}"
     folder.mkdir(parents=True, exist_ok=True)
     ocp.code_export_directory = str(folder / "c_generated_code")
