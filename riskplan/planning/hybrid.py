@@ -16,6 +16,7 @@ selected primitive unrefined.
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -321,12 +322,10 @@ class HybridPlanner:
         # P_c,zeta of every candidate, evaluating only the pairs that can hold each maximum; the
         # per-step values only where a discounted measure needs them (computed then, once)
         p_traj = trajectory_max_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)
-        steps_memo: list[np.ndarray] = []
 
+        @functools.cache
         def p_steps() -> np.ndarray:
-            if not steps_memo:
-                steps_memo.append(trajectory_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)[1])
-            return steps_memo[0]
+            return trajectory_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)[1]
 
         self.last_candidates = (states, p_traj)  # for rendering: (M, N + 1, 5) states, (M,) probabilities
         t4 = time.perf_counter()

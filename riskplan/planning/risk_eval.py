@@ -89,10 +89,7 @@ def trajectory_max_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
     probability found so far are evaluated (:func:`riskplan.risk.collision_probability_max`);
     the result equals ``trajectory_risk(...)[0]`` within the pair error budget (1e-12).
     """
-    c = states.shape[0]
-    if pred.n_obstacles == 0 or c == 0 or min(states.shape[1], pred.n_steps) < 2:
-        return trajectory_risk(states, pred, ego_sigma, params, method)[0]
-    if method != "exact":
+    if method != "exact" or pred.n_obstacles == 0 or states.shape[0] == 0 or min(states.shape[1], pred.n_steps) < 2:
         return trajectory_risk(states, pred, ego_sigma, params, method)[0]
     from riskplan.risk import collision_probability_max
 

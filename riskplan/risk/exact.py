@@ -122,6 +122,15 @@ def _size_polygons(ego_size: object, obs_size: object, validate: bool) -> tuple[
     return rectangle_polygon(es), rectangle_polygon(os_)
 
 
+def _rectangle_tables(ego_xy, ego_heading, ego_cov, ego_size, obs_xy, obs_heading, obs_cov, obs_size,
+                      validate: bool):
+    """Both sides' tables for rectangles given by their sizes (convex and CCW by construction)."""
+    ep, op = _size_polygons(ego_size, obs_size, validate)
+    ego = side_table("ego", ego_xy, ego_heading, ego_cov, ep, "ego_size", validate, polygon_checked=True)
+    obs = side_table("obs", obs_xy, obs_heading, obs_cov, op, "obs_size", validate, polygon_checked=True)
+    return ego, obs
+
+
 def collision_probability(
     ego_xy: np.ndarray, ego_heading: np.ndarray, ego_cov: np.ndarray, ego_size: np.ndarray,
     obs_xy: np.ndarray, obs_heading: np.ndarray, obs_cov: np.ndarray, obs_size: np.ndarray,
@@ -142,10 +151,8 @@ def collision_probability(
     ndarray, the broadcast batch shape of all arguments, values in [0, 1]. Typical use:
     ego arrays shaped ``(C, T, 1, ...)`` and obstacle arrays ``(1, T, M, ...)`` give ``(C, T, M)``.
     """
-    ep, op = _size_polygons(ego_size, obs_size, validate)
-    # rectangles built from sizes are convex and CCW by construction
-    ego = side_table("ego", ego_xy, ego_heading, ego_cov, ep, "ego_size", validate, polygon_checked=True)
-    obs = side_table("obs", obs_xy, obs_heading, obs_cov, op, "obs_size", validate, polygon_checked=True)
+    ego, obs = _rectangle_tables(ego_xy, ego_heading, ego_cov, ego_size, obs_xy, obs_heading, obs_cov, obs_size,
+                                 validate)
     return _run(METHOD_EXACT, ego, obs, prune, prune_tol, threads)
 
 
@@ -174,9 +181,8 @@ def collision_probability_max(
     ndarray of the broadcast batch shape without its last ``n_reduce`` axes, values in [0, 1]
     (and the evaluated pair count if ``return_evaluated``). A group without pairs gives 0.
     """
-    ep, op = _size_polygons(ego_size, obs_size, validate)
-    ego = side_table("ego", ego_xy, ego_heading, ego_cov, ep, "ego_size", validate, polygon_checked=True)
-    obs = side_table("obs", obs_xy, obs_heading, obs_cov, op, "obs_size", validate, polygon_checked=True)
+    ego, obs = _rectangle_tables(ego_xy, ego_heading, ego_cov, ego_size, obs_xy, obs_heading, obs_cov, obs_size,
+                                 validate)
     shape, shp, est, ost = pair_layout(ego, obs)
     if isinstance(n_reduce, bool) or not isinstance(n_reduce, (int, np.integer)) or not 1 <= n_reduce <= len(shape):
         raise ValueError(f"n_reduce: expected an integer in [1, {len(shape)}] (the batch has {len(shape)} axes), "

@@ -31,7 +31,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .kernel import JITTER_ABS, JITTER_REL, METHOD_EXACT, pair_value
+from .kernel import METHOD_EXACT, advance, pair_value, radius_prunes, relative_gaussian
 
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
 _NEG_BIG = -1e300  # z of a pair whose bound is 1 (|mu| <= h_C(u))
@@ -81,8 +81,7 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
     ``fast``, ``d2_cut``: the Owen's T rules of the budget. ``evaluated[0]`` receives the number of
     pairs whose probability was computed.
     """
-    nd = shape.shape[0]
-    idx = np.zeros(max(nd, 1), dtype=np.int64)
+    idx = np.zeros(max(shape.shape[0], 1), dtype=np.int64)
     ke = evx.shape[1]
     ko = ovx.shape[1]
     cx = np.empty(ke + ko)
@@ -97,41 +96,16 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
     for g in range(out.shape[0]):
         n = 0
         for _ in range(n_group):
-            mux = oxy[io, 0] - exy[ie, 0]
-            muy = oxy[io, 1] - exy[ie, 1]
-            s11 = ecov[ie, 0] + ocov[io, 0]
-            s12 = ecov[ie, 1] + ocov[io, 1]
-            s22 = ecov[ie, 2] + ocov[io, 2]
-            eps = JITTER_REL * (s11 + s22) + JITTER_ABS
-            s11 += eps
-            s22 += eps
+            mux, muy, s11, s12, s22, _eps = relative_gaussian(ie, io, exy, ecov, oxy, ocov)
             # the pair kernel's radius bound first (no support function, no division)
-            m2 = mux * mux + muy * muy
-            rr = erad[ie] + orad[io]
-            z = x_prune
-            if m2 > rr * rr:
-                d = math.sqrt(m2) - rr
-                if d * d * m2 < x2 * (mux * mux * s11 + 2.0 * mux * muy * s12 + muy * muy * s22):
-                    z = _bound_z(mux, muy, s11, s12, s22, evx[ie], evy[ie], ovx[io], ovy[io])
-            else:
+            if not radius_prunes(mux, muy, s11, s12, s22, erad[ie] + orad[io], x2):
                 z = _bound_z(mux, muy, s11, s12, s22, evx[ie], evy[ie], ovx[io], ovy[io])
-            if z < x_prune:
-                zs[n] = z
-                ies[n] = ie
-                ios[n] = io
-                n += 1
-            # advance the multi-index (C order)
-            ax = nd - 1
-            while ax >= 0:
-                idx[ax] += 1
-                ie += e_strides[ax]
-                io += o_strides[ax]
-                if idx[ax] < shape[ax]:
-                    break
-                ie -= e_strides[ax] * shape[ax]
-                io -= o_strides[ax] * shape[ax]
-                idx[ax] = 0
-                ax -= 1
+                if z < x_prune:
+                    zs[n] = z
+                    ies[n] = ie
+                    ios[n] = io
+                    n += 1
+            ie, io = advance(idx, shape, e_strides, o_strides, ie, io)
         best = 0.0
         if n > 0:
             order = np.argsort(zs[:n])          # decreasing bound
@@ -141,14 +115,9 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
                     break                       # this pair and every later one: P <= bound <= best
                 a = ies[j]
                 b = ios[j]
-                mux = oxy[b, 0] - exy[a, 0]
-                muy = oxy[b, 1] - exy[a, 1]
-                s11 = ecov[a, 0] + ocov[b, 0]
-                s12 = ecov[a, 1] + ocov[b, 1]
-                s22 = ecov[a, 2] + ocov[b, 2]
-                eps = JITTER_REL * (s11 + s22) + JITTER_ABS
-                p = pair_value(a, b, METHOD_EXACT, mux, muy, s11 + eps, s12, s22 + eps, eps, evx, evy, ovx,
-                               ovy, cx, cy, fast, d2_cut)
+                mux, muy, s11, s12, s22, eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
+                p = pair_value(a, b, METHOD_EXACT, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy,
+                               fast, d2_cut)
                 n_eval += 1
                 if p > best:
                     best = p

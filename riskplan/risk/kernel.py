@@ -28,6 +28,49 @@ JITTER_ABS = 1e-20
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
+def relative_gaussian(ie: int, io: int, exy: np.ndarray, ecov: np.ndarray, oxy: np.ndarray,
+                      ocov: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    """``(mu_x, mu_y, s11, s12, s22, eps)`` of ego row ``ie`` and obstacle row ``io``: the mean of
+    ``r = p_o - p_e`` and its covariance ``S`` with the diagonal jitter ``eps`` already added."""
+    mux = oxy[io, 0] - exy[ie, 0]
+    muy = oxy[io, 1] - exy[ie, 1]
+    s11 = ecov[ie, 0] + ocov[io, 0]
+    s12 = ecov[ie, 1] + ocov[io, 1]
+    s22 = ecov[ie, 2] + ocov[io, 2]
+    eps = JITTER_REL * (s11 + s22) + JITTER_ABS
+    return mux, muy, s11 + eps, s12, s22 + eps, eps
+
+
+@nb.njit(cache=True, fastmath=False, inline="always")
+def radius_prunes(mux: float, muy: float, s11: float, s12: float, s22: float, rr: float, x2: float) -> bool:
+    """Whether the radius bound ``P <= Phi(-(|mu| - rr) / sigma_mu)`` puts the pair below the budget
+    (``x2`` the squared threshold in standard deviations, ``rr`` the sum of the circumradii)."""
+    m2 = mux * mux + muy * muy
+    if m2 <= rr * rr:
+        return False
+    d = math.sqrt(m2) - rr
+    return d * d * m2 >= x2 * (mux * mux * s11 + 2.0 * mux * muy * s12 + muy * muy * s22)
+
+
+@nb.njit(cache=True, fastmath=False, inline="always")
+def advance(idx: np.ndarray, shape: np.ndarray, e_strides: np.ndarray, o_strides: np.ndarray, ie: int,
+            io: int) -> tuple[int, int]:
+    """Step the C-order multi-index ``idx`` (in place) and return the next pair's table rows."""
+    ax = shape.shape[0] - 1
+    while ax >= 0:
+        idx[ax] += 1
+        ie += e_strides[ax]
+        io += o_strides[ax]
+        if idx[ax] < shape[ax]:
+            break
+        ie -= e_strides[ax] * shape[ax]
+        io -= o_strides[ax] * shape[ax]
+        idx[ax] = 0
+        ax -= 1
+    return ie, io
+
+
+@nb.njit(cache=True, fastmath=False, inline="always")
 def pair_value(ie: int, io: int, method: int, mux: float, muy: float, s11: float, s12: float, s22: float,
                eps: float, evx: np.ndarray, evy: np.ndarray, ovx: np.ndarray, ovy: np.ndarray, cx: np.ndarray,
                cy: np.ndarray, fast: bool, d2_cut: float) -> float:
@@ -77,40 +120,13 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
         ie += idx[ax] * e_strides[ax]
         io += idx[ax] * o_strides[ax]
     for k in range(k0, k1):
-        mux = oxy[io, 0] - exy[ie, 0]
-        muy = oxy[io, 1] - exy[ie, 1]
-        s11 = ecov[ie, 0] + ocov[io, 0]
-        s12 = ecov[ie, 1] + ocov[io, 1]
-        s22 = ecov[ie, 2] + ocov[io, 2]
-        eps = JITTER_REL * (s11 + s22) + JITTER_ABS
-        s11 += eps
-        s22 += eps
-        skip = False
-        if prune:
-            m2 = mux * mux + muy * muy
-            rr = erad[ie] + orad[io]
-            if m2 > rr * rr:
-                d = math.sqrt(m2) - rr
-                q = mux * mux * s11 + 2.0 * mux * muy * s12 + muy * muy * s22
-                skip = d * d * m2 >= x2 * q
-        if skip:
+        mux, muy, s11, s12, s22, eps = relative_gaussian(ie, io, exy, ecov, oxy, ocov)
+        if prune and radius_prunes(mux, muy, s11, s12, s22, erad[ie] + orad[io], x2):
             out[k] = 0.0
         else:
             out[k] = pair_value(ie, io, method, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy,
                                 fast, d2_cut)
-        # advance the multi-index (C order)
-        ax = nd - 1
-        while ax >= 0:
-            idx[ax] += 1
-            ie += e_strides[ax]
-            io += o_strides[ax]
-            if idx[ax] < shape[ax]:
-                break
-            ie -= e_strides[ax] * shape[ax]
-            io -= o_strides[ax] * shape[ax]
-            idx[ax] = 0
-            ax -= 1
-
+        ie, io = advance(idx, shape, e_strides, o_strides, ie, io)
 
 @nb.njit(cache=True, fastmath=False)
 def pair_kernel(method: int, shape: np.ndarray, e_strides: np.ndarray, o_strides: np.ndarray,
