@@ -523,6 +523,11 @@ def test_an_ablation_variant_uses_its_risk_model_in_every_stage(tmp_path, model,
 
     used = []
     real_traj, real_pose, real_max = hy.trajectory_risk, hy.pose_risk, hy.trajectory_max_risk
+    real_steps = hy.trajectory_step_risk
+
+    def steps(*a, **k):
+        used.append(("steps", a[4] if len(a) > 4 else k.get("method")))
+        return real_steps(*a, **k)
 
     def cand(*a, **k):
         used.append(("candidates", a[4] if len(a) > 4 else k.get("method")))
@@ -539,6 +544,7 @@ def test_an_ablation_variant_uses_its_risk_model_in_every_stage(tmp_path, model,
     monkeypatch.setattr(hy, "trajectory_risk", traj)
     monkeypatch.setattr(hy, "pose_risk", pose)
     monkeypatch.setattr(hy, "trajectory_max_risk", cand)
+    monkeypatch.setattr(hy, "trajectory_step_risk", steps)
     sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
                                              + np.outer(np.arange(120), [1.0, 0, 0, 0])])
     pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
@@ -546,7 +552,8 @@ def test_an_ablation_variant_uses_its_risk_model_in_every_stage(tmp_path, model,
     cfg = HybridConfig(risk_method=method, sampling=SamplingConfig(p_coll_max=1e-6, min_goals=0))
     res = HybridPlanner(cfg, model=model).plan(obs)
     assert "above P_coll,max" in res.status and res.counts["fallback_options"] >= 12  # the fallback ran
-    assert {kind for kind, _ in used} == {"goal", "candidates", "trajectory"}
+    kinds = {kind for kind, _ in used}
+    assert {"goal", "candidates", "trajectory"} <= kinds <= {"goal", "candidates", "trajectory", "steps"}
     assert {m for _, m in used} == {method}
 
 
@@ -613,3 +620,39 @@ def test_the_last_plan_is_a_candidate_when_no_primitive_is_left(tmp_path, model,
         np.testing.assert_allclose(res.trajectory.states[:5], plan0.trajectory.states[1:6], atol=0.05)
     else:
         assert res.fallback and "no goal state inside" in res.status
+
+
+def test_per_step_risk_of_the_group_maximum_equals_every_pair(model):
+    """trajectory_step_risk (the group maximum over the obstacles of each candidate step, used by the
+    discounted ranking) equals the per-step values of trajectory_risk, which evaluates every pair,
+    on primitives of the shipped network among wide, close Gaussian predictions."""
+    from riskplan.planning.risk_eval import trajectory_risk, trajectory_step_risk
+    from riskplan.types import Predictions
+
+    rng = np.random.default_rng(5)
+    q = model.domain.sample(60, rng)
+    q[:, :3] = 0.0
+    states = model.predict(q, out_of_domain="ignore")
+    m, n1 = 6, states.shape[1]
+    t = np.arange(n1) * 0.1
+    start = rng.uniform([0.0, -4.0], [25.0, 4.0], (m, 2))
+    vel = rng.uniform([-8.0, -1.0], [8.0, 1.0], (m, 2))
+    xy = start[:, None] + vel[:, None] * t[None, :, None]
+    sig = rng.uniform(0.3, 1.5, (m, n1))
+    cov = np.zeros((m, n1, 2, 2))
+    cov[..., 0, 0] = sig**2
+    cov[..., 1, 1] = (0.6 * sig) ** 2
+    cov[..., 0, 1] = cov[..., 1, 0] = 0.2 * sig * 0.6 * sig
+    valid = np.ones((m, n1), bool)
+    valid[0, 20:] = False  # an obstacle that leaves the scene
+    pred = Predictions(ids=np.arange(m), xy=xy, heading=np.arctan2(vel[:, 1], vel[:, 0])[:, None].repeat(n1, 1),
+                       cov=cov, size=np.tile([4.5, 1.8], (m, 1)), valid=valid)
+    ref = trajectory_risk(states, pred, 0.1)[1]
+    got = trajectory_step_risk(states, pred, 0.1)
+    assert got.shape == ref.shape == (len(states), n1 - 1)
+    assert ref.max() > 0.05 and (ref > 1e-6).mean() > 0.05  # not a batch of zeros
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+    short = Predictions(ids=pred.ids, xy=xy[:, :12], heading=pred.heading[:, :12], cov=cov[:, :12],
+                        size=pred.size, valid=valid[:, :12])  # fewer prediction steps than the horizon
+    np.testing.assert_allclose(trajectory_step_risk(states, short, 0.1), trajectory_risk(states, short, 0.1)[1],
+                               rtol=0, atol=1e-12)

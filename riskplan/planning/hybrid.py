@@ -26,7 +26,13 @@ from riskplan.planning.cost import cost_terms, road_excess
 from riskplan.planning.fallback import risk_checked_fallback
 from riskplan.planning.refine import RefineConfig, build_refiner, controls_from_states
 from riskplan.planning.registry import register
-from riskplan.planning.risk_eval import footprint_centers, pose_risk, trajectory_max_risk, trajectory_risk
+from riskplan.planning.risk_eval import (
+    footprint_centers,
+    pose_risk,
+    trajectory_max_risk,
+    trajectory_risk,
+    trajectory_step_risk,
+)
 from riskplan.planning.sampling import footprint_on_road, sample_goals
 from riskplan.planning.timing import GoalTiming, timed_road
 from riskplan.planning.tracking import track_states
@@ -325,7 +331,7 @@ class HybridPlanner:
 
         @functools.cache
         def p_steps() -> np.ndarray:
-            return trajectory_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)[1]
+            return trajectory_step_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)
 
         self.last_candidates = (states, p_traj)  # for rendering: (M, N + 1, 5) states, (M,) probabilities
         t4 = time.perf_counter()

@@ -60,25 +60,73 @@ def pose_risk(xy: np.ndarray, theta: np.ndarray, pred: Predictions, step: int, e
     step = min(step, pred.n_steps - 1)
     obs_xy = np.where(pred.valid[:, step, None], pred.xy[:, step], _FAR)
     c = footprint_centers(xy, theta, params)
-    args = (c[:, None], theta[:, None], (ego_sigma**2) * np.eye(2), np.array(params.size),
-            obs_xy[None], pred.heading[None, :, step], pred.cov[None, :, step], pred.size[None])
-    if method == "exact":  # only the pairs that can hold the maximum are evaluated
+    cov = pred.cov[:, step]
+    if method == "exact":  # far obstacles left out (far_obstacles), only the pairs that can hold the maximum
         from riskplan.risk import collision_probability_max
 
-        return collision_probability_max(*args, n_reduce=1, validate=False)
+        near = ~far_obstacles(c[:, None], obs_xy[:, None], cov[:, None], pred.size, ego_sigma, params)
+        if not near.any():
+            return np.zeros(g)
+        return collision_probability_max(c[:, None], theta[:, None], (ego_sigma**2) * np.eye(2), np.array(params.size),
+                                         obs_xy[near][None], pred.heading[None, near, step], cov[near][None],
+                                         pred.size[near][None], n_reduce=1, validate=False)
+    args = (c[:, None], theta[:, None], (ego_sigma**2) * np.eye(2), np.array(params.size),
+            obs_xy[None], pred.heading[None, :, step], cov[None], pred.size[None])
     return _probability_fn(method)(*args, validate=False).max(axis=1)
 
 
-def _trajectory_args(states: np.ndarray, pred: Predictions, ego_sigma: float, params: VehicleParams):
-    """Broadcast arguments (C, K - 1, M) of the pair probabilities of ``states`` (C, N + 1, 5),
-    K = min(N + 1, prediction steps)."""
+def far_obstacles(centers: np.ndarray, obs_xy: np.ndarray, obs_cov: np.ndarray, obs_size: np.ndarray,
+                  ego_sigma: float, params: VehicleParams = BMW_320I) -> np.ndarray:
+    """Which obstacles every pair of the batch prunes: (M,) bool.
+
+    An obstacle is far when, at every step, the bounding box of the ego footprint centres of that
+    step is so far from the obstacle's mean that the pair kernel's radius bound drops the pair of
+    every candidate: ``dist - r_e - r_o >= x sqrt(lambda_max(S_e) + lambda_max(S_o))`` (``x`` the
+    pruning threshold of the default error budget in standard deviations, with a margin), which
+    implies the kernel's ``|mu| - r_e - r_o >= x sqrt(u^T S u)`` pair by pair. Those pairs give
+    exactly 0 in :func:`riskplan.risk.collision_probability` and are not evaluated by
+    :func:`riskplan.risk.collision_probability_max`, so leaving the obstacle out changes no result
+    and saves the walk over its pairs (most of the batch on maps with many vehicles).
+
+    Parameters
+    ----------
+    centers : (C, K, 2) ego footprint centres [m]
+    obs_xy : (M, K, 2) obstacle means [m] (far away where the obstacle does not exist)
+    obs_cov : (M, K, 2, 2) [m^2]; obs_size : (M, 2) length, width [m]
+    ego_sigma : ego position standard deviation [m]
+    """
+    from riskplan.risk.exact import DEFAULT_PRUNE_TOL
+    from riskplan.risk.prepare import prune_sigmas
+
+    lo = centers.min(axis=0)  # (K, 2)
+    hi = centers.max(axis=0)
+    gx = np.maximum(np.maximum(lo[None, :, 0] - obs_xy[..., 0], obs_xy[..., 0] - hi[None, :, 0]), 0.0)
+    gy = np.maximum(np.maximum(lo[None, :, 1] - obs_xy[..., 1], obs_xy[..., 1] - hi[None, :, 1]), 0.0)
+    dist = np.hypot(gx, gy)  # (M, K) lower bound of |mu| over the candidates
+    r_e = 0.5 * float(np.hypot(*params.size))
+    r_o = 0.5 * np.hypot(obs_size[:, 0], obs_size[:, 1])
+    a, b, c = obs_cov[..., 0, 0], obs_cov[..., 0, 1], obs_cov[..., 1, 1]
+    lam_o = 0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b)
+    sigma = np.sqrt((ego_sigma**2 + lam_o) * (1.0 + 1e-9) + 1e-18)
+    gap = dist - (r_e + r_o[:, None]) * (1.0 + 1e-9) - 1e-6
+    x = 1.001 * prune_sigmas(DEFAULT_PRUNE_TOL)
+    return np.all(gap >= x * sigma, axis=1)
+
+
+def _trajectory_args(states: np.ndarray, pred: Predictions, ego_sigma: float, params: VehicleParams,
+                     cull: bool = True):
+    """Broadcast arguments (C, K - 1, M') of the pair probabilities of ``states`` (C, N + 1, 5),
+    K = min(N + 1, prediction steps), over the M' obstacles that are not far
+    (:func:`far_obstacles`; M' may be 0; ``cull=False``: all M)."""
     k = min(states.shape[1], pred.n_steps)
     x = states[:, 1:k]
     centers = footprint_centers(x[..., :2], x[..., 4], params)
     obs_xy = np.where(pred.valid[:, 1:k, None], pred.xy[:, 1:k], _FAR)  # (M, K-1, 2)
+    cov = pred.cov[:, 1:k]
+    near = ~far_obstacles(centers, obs_xy, cov, pred.size, ego_sigma, params) if cull else np.ones(len(cov), bool)
     return (centers[:, :, None], x[:, :, None, 4], (ego_sigma**2) * np.eye(2), np.array(params.size),
-            np.swapaxes(obs_xy, 0, 1)[None], pred.heading[:, 1:k].T[None], np.swapaxes(pred.cov[:, 1:k], 0, 1)[None],
-            pred.size[None, None])
+            np.swapaxes(obs_xy[near], 0, 1)[None], pred.heading[near, 1:k].T[None],
+            np.swapaxes(cov[near], 0, 1)[None], pred.size[near][None, None])
 
 
 def trajectory_max_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
@@ -95,6 +143,28 @@ def trajectory_max_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
 
     return collision_probability_max(*_trajectory_args(states, pred, ego_sigma, params), n_reduce=2,
                                      validate=False)
+
+
+def trajectory_step_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
+                         params: VehicleParams = BMW_320I, method: str = "exact") -> np.ndarray:
+    """The per-step values ``p_steps`` (C, N) of :func:`trajectory_risk` (max over obstacles).
+
+    With ``method="exact"`` each (candidate, step) maximum over the obstacles evaluates only the
+    pairs whose rigorous upper bound exceeds the largest probability found so far
+    (:func:`riskplan.risk.collision_probability_max` on the obstacle axis); equal to
+    ``trajectory_risk(...)[1]`` within the pair error budget (1e-12).
+    """
+    c, n1 = states.shape[:2]
+    if method != "exact" or pred.n_obstacles == 0 or c == 0 or min(n1, pred.n_steps) < 2:
+        return trajectory_risk(states, pred, ego_sigma, params, method)[1]
+    from riskplan.risk import collision_probability_max
+
+    k = min(n1, pred.n_steps)
+    p_steps = collision_probability_max(*_trajectory_args(states, pred, ego_sigma, params), n_reduce=1,
+                                        validate=False)
+    if k < n1:
+        p_steps = np.concatenate([p_steps, np.repeat(p_steps[:, -1:], n1 - k, axis=1)], axis=1)
+    return p_steps
 
 
 def trajectory_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
@@ -116,8 +186,13 @@ def trajectory_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
     if pred.n_obstacles == 0:
         return np.zeros(c), np.zeros((c, n1 - 1))
     k = min(n1, pred.n_steps)
-    p = collision_probability(*_trajectory_args(states, pred, ego_sigma, params), validate=False)
-    p_steps = p.max(axis=-1)
+    # the exact kernel gives 0 for every pair of a far obstacle: those are left out (the
+    # approximations are evaluated on every obstacle)
+    args = _trajectory_args(states, pred, ego_sigma, params, cull=method == "exact")
+    if args[4].shape[2] == 0:
+        p_steps = np.zeros((c, k - 1))
+    else:
+        p_steps = collision_probability(*args, validate=False).max(axis=-1)
     if k < n1:
         p_steps = np.concatenate([p_steps, np.repeat(p_steps[:, -1:], n1 - k, axis=1)], axis=1)
     return p_steps.max(axis=1), p_steps
