@@ -93,19 +93,34 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
     io = 0
     n_eval = 0
     x2 = x_prune * x_prune
+    # the innermost axis is walked by its strides, the multi-index of the outer axes advanced once
+    # per row of it (n_group is a multiple of the innermost extent: groups are trailing axes)
+    nd = shape.shape[0]
+    last = shape[nd - 1]
+    es_last = e_strides[nd - 1]
+    os_last = o_strides[nd - 1]
+    outer = shape[: nd - 1]
+    e_outer = e_strides[: nd - 1]
+    o_outer = o_strides[: nd - 1]
     for g in range(out.shape[0]):
         n = 0
-        for _ in range(n_group):
-            mux, muy, s11, s12, s22, _eps = relative_gaussian(ie, io, exy, ecov, oxy, ocov)
-            # the pair kernel's radius bound first (no support function, no division)
-            if not radius_prunes(mux, muy, s11, s12, s22, erad[ie] + orad[io], x2):
-                z = _bound_z(mux, muy, s11, s12, s22, evx[ie], evy[ie], ovx[io], ovy[io])
-                if z < x_prune:
-                    zs[n] = z
-                    ies[n] = ie
-                    ios[n] = io
-                    n += 1
-            ie, io = advance(idx, shape, e_strides, o_strides, ie, io)
+        for _ in range(n_group // last):
+            a = ie
+            b = io
+            for _t in range(last):
+                mux, muy, s11, s12, s22, _eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
+                # the pair kernel's radius bound first (no support function, no division)
+                if not radius_prunes(mux, muy, s11, s12, s22, erad[a] + orad[b], x2):
+                    z = _bound_z(mux, muy, s11, s12, s22, evx[a], evy[a], ovx[b], ovy[b])
+                    if z < x_prune:
+                        zs[n] = z
+                        ies[n] = a
+                        ios[n] = b
+                        n += 1
+                a += es_last
+                b += os_last
+            if nd > 1:
+                ie, io = advance(idx, outer, e_outer, o_outer, ie, io)
         best = 0.0
         if n > 0:
             order = np.argsort(zs[:n])          # decreasing bound
