@@ -38,10 +38,11 @@ class SamplingConfig:
         primitive is left, the last plan, shifted (``HybridConfig.reuse_previous``), is still a
         candidate. ``top_up`` implies the first half
     ego_sigma : standard deviation of the ego position [m] in every risk evaluation (ours)
-    min_goals : goal states wanted per cycle (ours, 900; measured: a median of 682 candidates per
-        cycle after the domain and limit checks, quick-50 + dev-200): where the grid gives fewer (on-road, below
-        the threshold), dx and dy are shrunk by a common factor and the grid resampled
-    densify_rounds : resampling rounds at most; min_dx, min_dy : the finest densities [m]
+    min_goals : goal states wanted per cycle (ours, 1000): where the grid gives fewer (on-road,
+        below the threshold), dx and dy are shrunk by a common factor and the grid resampled. With
+        900 and 2 rounds (before session 23) the hybrid had a median of 683 candidates per cycle on
+        quick-50 + dev-200 under constant velocity; issue 14 asks for at least 800 (BENCHMARKS.md)
+    densify_rounds : resampling rounds at most (ours, 3); min_dx, min_dy : the finest densities [m]
     footprint_margin : margin [m] the goal's footprint keeps from the lateral bounds (goals whose
         footprint leaves them are dropped before the network query)
     """
@@ -57,8 +58,8 @@ class SamplingConfig:
     top_up: bool = False
     domain_first: bool = False
     ego_sigma: float = 0.1
-    min_goals: int = 900
-    densify_rounds: int = 2
+    min_goals: int = 1000
+    densify_rounds: int = 3
     min_dx: float = 0.5
     min_dy: float = 0.25
     footprint_margin: float = 0.1

@@ -614,10 +614,9 @@ def _hybrid_rti():
     return HybridPlanner(HybridConfig(refine=RefineConfig(rti_first=True)), name="hybrid-rti")
 
 
-#: Goal states wanted per cycle by ``hybrid-dense`` (ours): 1100 against the default 900, for a
-#: median of at least 800 candidates per cycle (issue 14, item 1: "sample more where the grid
-#: gives fewer").
-DENSE_MIN_GOALS = 1100
+#: Goal states wanted per cycle by ``hybrid-dense`` (ours): 1400 against the default 1000 (on 25
+#: scenarios of quick-50 under constant velocity a median of 1143 against 855 candidates per cycle).
+DENSE_MIN_GOALS = 1400
 
 
 def _hybrid_dense():
@@ -641,4 +640,4 @@ register("hybrid-domain-first", _hybrid_domain_first)  # opt-in (SamplingConfig.
 register("hybrid-topup", _hybrid_topup)  # opt-in goal top-up (SamplingConfig.top_up), to be measured
 register("hybrid-rti", _hybrid_rti)  # opt-in: the first SQP step kept where within the limits (RefineConfig.rti_first)
 register("hybrid-fallback-cost", _hybrid_fallback_cost)  # opt-in: acceptable fallback options ranked by cost
-register("hybrid-dense", _hybrid_dense)  # opt-in: more goal states per cycle (min_goals 1100), to be measured
+register("hybrid-dense", _hybrid_dense)  # opt-in: more goal states per cycle (min_goals 1400)
