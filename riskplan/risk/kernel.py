@@ -119,14 +119,37 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
         rem //= shape[ax]
         ie += idx[ax] * e_strides[ax]
         io += idx[ax] * o_strides[ax]
-    for k in range(k0, k1):
-        mux, muy, s11, s12, s22, eps = relative_gaussian(ie, io, exy, ecov, oxy, ocov)
-        if prune and radius_prunes(mux, muy, s11, s12, s22, erad[ie] + orad[io], x2):
-            out[k] = 0.0
-        else:
-            out[k] = pair_value(ie, io, method, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy,
-                                fast, d2_cut)
-        ie, io = advance(idx, shape, e_strides, o_strides, ie, io)
+    # the innermost axis is walked by its strides, the multi-index of the outer axes advanced once
+    # per row of it
+    last = shape[nd - 1] if nd > 0 else 1
+    es_last = e_strides[nd - 1] if nd > 0 else 0
+    os_last = o_strides[nd - 1] if nd > 0 else 0
+    outer = shape[: max(nd - 1, 0)]
+    e_outer = e_strides[: max(nd - 1, 0)]
+    o_outer = o_strides[: max(nd - 1, 0)]
+    k = k0
+    while k < k1:
+        j0 = idx[nd - 1] if nd > 0 else 0
+        cnt = min(last - j0, k1 - k)
+        a = ie
+        b = io
+        for t in range(k, k + cnt):
+            mux, muy, s11, s12, s22, eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
+            if prune and radius_prunes(mux, muy, s11, s12, s22, erad[a] + orad[b], x2):
+                out[t] = 0.0
+            else:
+                out[t] = pair_value(a, b, method, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy,
+                                    fast, d2_cut)
+            a += es_last
+            b += os_last
+        k += cnt
+        # back to the start of the row, then the next row
+        ie -= j0 * es_last
+        io -= j0 * os_last
+        if nd > 0:
+            idx[nd - 1] = 0
+        if nd > 1:
+            ie, io = advance(idx, outer, e_outer, o_outer, ie, io)
 
 @nb.njit(cache=True, fastmath=False)
 def pair_kernel(method: int, shape: np.ndarray, e_strides: np.ndarray, o_strides: np.ndarray,
