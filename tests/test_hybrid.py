@@ -656,3 +656,36 @@ def test_per_step_risk_of_the_group_maximum_equals_every_pair(model):
                         size=pred.size, valid=valid[:, :12])  # fewer prediction steps than the horizon
     np.testing.assert_allclose(trajectory_step_risk(states, short, 0.1), trajectory_risk(states, short, 0.1)[1],
                                rtol=0, atol=1e-12)
+
+
+def test_the_goal_grid_starts_where_the_previous_cycle_ended(tmp_path, model):
+    """warm_grid: the first cycle of a run densifies from dx, dy; the next cycle (one step later,
+    about the same state) starts at the density the first ended with and needs one round for at
+    least min_goals goals below the threshold; reset, a gap of more than warm_grid_steps, or
+    warm_grid off start from dx, dy again. The second cycle's goals are those of a grid at the
+    remembered density (the same grid as a cold planner given that density)."""
+    sc = _scene(tmp_path)
+    ego = sc.ego_initial.copy()
+    planner = HybridPlanner(HybridConfig(), model=model)
+    planner.reset(sc)
+    first = planner.plan(_obs(sc, ego=ego, k=0))
+    assert first.counts["warm_grid"] == 0 and first.counts["grid_rounds"] > 1
+    grid = planner._grid
+    assert grid[0] == 0 and grid[1] < SamplingConfig().dx
+    second = planner.plan(_obs(sc, ego=ego, k=1))
+    assert second.counts["warm_grid"] == 1 and second.counts["grid_rounds"] == 1
+    assert second.counts["goals_sampled"] >= first.counts["goals_sampled"] * 0.9
+    cold = HybridPlanner(HybridConfig(sampling=SamplingConfig(dx=grid[1], dy=grid[2], warm_grid=False)), model=model)
+    cold.reset(sc)
+    same = cold.plan(_obs(sc, ego=ego, k=1))
+    assert same.counts["goals_sampled"] == second.counts["goals_sampled"]
+    assert same.counts["rejected_risk"] == second.counts["rejected_risk"]
+    assert same.counts["candidates"] == second.counts["candidates"] - second.counts["previous_plan"]
+    late = planner.plan(_obs(sc, ego=ego, k=1 + SamplingConfig().warm_grid_steps + 1))
+    assert late.counts["warm_grid"] == 0
+    planner.reset(sc)
+    assert planner.plan(_obs(sc, ego=ego, k=1)).counts["warm_grid"] == 0
+    off = HybridPlanner(HybridConfig(sampling=SamplingConfig(warm_grid=False)), model=model)
+    off.reset(sc)
+    off.plan(_obs(sc, ego=ego, k=0))
+    assert off.plan(_obs(sc, ego=ego, k=1)).counts["warm_grid"] == 0

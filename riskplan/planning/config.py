@@ -43,6 +43,10 @@ class SamplingConfig:
         900 and 2 rounds (before session 23) the hybrid had a median of 683 candidates per cycle on
         quick-50 + dev-200 under constant velocity; issue 14 asks for at least 800 (BENCHMARKS.md)
     densify_rounds : resampling rounds at most (ours, 3); min_dx, min_dy : the finest densities [m]
+    warm_grid : (ours) start a cycle's grid at the density the previous cycle (at most
+        ``warm_grid_steps`` time steps earlier) ended with, instead of dx, dy, so that consecutive
+        cycles of a run do not resample the coarse grids again; where that density gave more than
+        1.3 min_goals, the next cycle starts coarser in proportion (never coarser than dx, dy)
     footprint_margin : margin [m] the goal's footprint keeps from the lateral bounds (goals whose
         footprint leaves them are dropped before the network query)
     """
@@ -62,6 +66,8 @@ class SamplingConfig:
     densify_rounds: int = 3
     min_dx: float = 0.5
     min_dy: float = 0.25
+    warm_grid: bool = True
+    warm_grid_steps: int = 10
     footprint_margin: float = 0.1
 
     def __post_init__(self) -> None:

@@ -74,6 +74,7 @@ class HybridPlanner:
         self._timing = None    # the goal's timing (config.goal_timing), set by reset()
         self.last_candidates = None  # the last cycle's sampled candidates and their collision probabilities
         self._last = None      # (time step, states, controls) of the last refined plan
+        self._grid = None      # (time step, dx, dy): where the next cycle's goal grid starts (warm_grid)
         self._risk_refiner = None  # built on first use (HybridConfig.risk_refine)
         if self.refiner is None and config.use_refinement:
             self.refiner = build_refiner(config.refine_backend, config.refine, params)
@@ -83,6 +84,7 @@ class HybridPlanner:
         self._boundary = getattr(scenario, "boundary", None) if self.config.check_road_boundary else None
         self._timing = GoalTiming.from_scenario(scenario) if self.config.goal_timing else None
         self._last = None
+        self._grid = None
 
     def _first_contact(self, states: np.ndarray) -> int:
         """First step at which the ego box along ``states`` (T, 5) (rear axle) touches the map's
@@ -232,12 +234,16 @@ class HybridPlanner:
             extra.append((f"primitive #{int(idx)}", Trajectory(x, u, dt)))
         return extra
 
-    def _goals(self, ego: np.ndarray, road, pred, counts: dict, timings: dict):
+    def _goals(self, ego: np.ndarray, road, pred, counts: dict, timings: dict, time_step: int = 0):
         """Goal states on the road grid whose footprint is on the road, densified until at least
         ``min_goals`` are below the threshold (or the rounds or densities are exhausted), and
-        their risk."""
+        their risk. With ``warm_grid`` the grid starts at the density the previous cycle chose."""
         sc, p, cfg = self.config.sampling, self.params, self.config
         dx, dy = sc.dx, sc.dy
+        warm = sc.warm_grid and sc.min_goals > 0 and self._grid is not None \
+            and 0 < time_step - self._grid[0] <= sc.warm_grid_steps
+        if warm:
+            dx, dy = self._grid[1], self._grid[2]
         t_risk = 0.0
         for rnd in range(sc.densify_rounds + 1):
             goals = sample_goals(ego, road, dx, dy, sc.dtheta, sc.n_theta_side, sc.horizon, p)
@@ -256,9 +262,14 @@ class HybridPlanner:
                 break
             f = min(3.0, 1.05 * np.sqrt(sc.min_goals / max(n_ok, 1)))
             dx, dy = max(sc.min_dx, dx / f), max(sc.min_dy, dy / f)
+        if sc.warm_grid and sc.min_goals > 0 and n_ok > 0:
+            # the next cycle starts here, or coarser in proportion where this gave too many
+            g = np.sqrt(n_ok / (1.1 * sc.min_goals)) if n_ok > 1.3 * sc.min_goals else 1.0
+            self._grid = (time_step, min(sc.dx, dx * g), min(sc.dy, dy * g))
         counts["goals_sampled"] = n_grid
         counts["rejected_goal_road"] = n_grid - len(goals)
         counts["grid_rounds"] = rnd + 1
+        counts["warm_grid"] = int(warm)
         timings["goal_risk"] = t_risk
         return goals, p_goal
 
@@ -278,7 +289,7 @@ class HybridPlanner:
         timings: dict[str, float] = {}
         counts: dict[str, int] = {}
         t0 = time.perf_counter()
-        goals, p_goal = self._goals(ego, road, obs.predictions, counts, timings)
+        goals, p_goal = self._goals(ego, road, obs.predictions, counts, timings, obs.time_step)
         t2 = time.perf_counter()
         timings["sampling"] = t2 - t0 - timings["goal_risk"]  # grid and footprint check, every round
         q = np.empty((len(goals), 8))
