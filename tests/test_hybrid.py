@@ -689,3 +689,21 @@ def test_the_goal_grid_starts_where_the_previous_cycle_ended(tmp_path, model):
     off.reset(sc)
     off.plan(_obs(sc, ego=ego, k=0))
     assert off.plan(_obs(sc, ego=ego, k=1)).counts["warm_grid"] == 0
+
+
+def test_a_warm_grid_far_too_fine_is_resampled_coarser_in_the_same_cycle(tmp_path, model):
+    """Where the remembered density gives more than 1.5 min_goals goals below the threshold (the
+    previous cycle needed a fine grid, this one does not), the cycle resamples once, coarser, and
+    ranks about min_goals goals, not many times as many; the next cycle starts from there."""
+    sc = _scene(tmp_path)
+    planner = HybridPlanner(HybridConfig(), model=model)
+    planner.reset(sc)
+    cold = planner.plan(_obs(sc, k=0))
+    cfg = SamplingConfig()
+    planner._grid = (0, cfg.min_dx, cfg.min_dy)  # as if the last cycle had needed the finest grid
+    res = planner.plan(_obs(sc, k=1))
+    assert res.counts["warm_grid"] == 1 and res.counts["grid_rounds"] == 2
+    below = res.counts["goals_sampled"] - res.counts["rejected_goal_road"] - res.counts["rejected_risk"]
+    assert cfg.min_goals <= below <= 1.5 * cfg.min_goals
+    assert res.counts["candidates"] <= 2 * cold.counts["candidates"]
+    assert planner._grid[1] > cfg.min_dx and planner._grid[2] > cfg.min_dy

@@ -46,7 +46,9 @@ class SamplingConfig:
     warm_grid : (ours) start a cycle's grid at the density the previous cycle (at most
         ``warm_grid_steps`` time steps earlier) ended with, instead of dx, dy, so that consecutive
         cycles of a run do not resample the coarse grids again; where that density gave more than
-        1.3 min_goals, the next cycle starts coarser in proportion (never coarser than dx, dy)
+        1.3 min_goals, the next cycle starts coarser in proportion (never coarser than dx, dy);
+        where the warm density gives more than 1.5 min_goals, the grid is resampled coarser in the
+        same cycle (one round)
     footprint_margin : margin [m] the goal's footprint keeps from the lateral bounds (goals whose
         footprint leaves them are dropped before the network query)
     """

@@ -257,6 +257,13 @@ class HybridPlanner:
                 p_goal = p_goal * np.exp(-sc.horizon / cfg.degraded_tau)
             t_risk += time.perf_counter() - tr
             n_ok = int((p_goal <= sc.p_coll_max).sum()) if cfg.use_threshold else len(goals)
+            # a warm start far finer than this scene needs (an obstacle left, the road widened):
+            # resampled coarser in the same cycle, so no cycle carries many times min_goals
+            if warm and rnd == 0 and rnd < sc.densify_rounds and n_ok > 1.5 * sc.min_goals \
+                    and (dx < sc.dx or dy < sc.dy):
+                g = np.sqrt(n_ok / (1.1 * sc.min_goals))
+                dx, dy = min(sc.dx, dx * g), min(sc.dy, dy * g)
+                continue
             # no goal below the threshold: a finer grid would not give many (keep_lowest applies)
             if n_ok >= sc.min_goals or n_ok == 0 or rnd == sc.densify_rounds or (dx <= sc.min_dx and dy <= sc.min_dy):
                 break
