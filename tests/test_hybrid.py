@@ -707,3 +707,8 @@ def test_a_warm_grid_far_too_fine_is_resampled_coarser_in_the_same_cycle(tmp_pat
     assert cfg.min_goals <= below <= 1.5 * cfg.min_goals
     assert res.counts["candidates"] <= 2 * cold.counts["candidates"]
     assert planner._grid[1] > cfg.min_dx and planner._grid[2] > cfg.min_dy
+
+
+def test_warm_grid_steps_must_be_positive():
+    with pytest.raises(ValueError, match="warm_grid_steps"):
+        SamplingConfig(warm_grid_steps=0)

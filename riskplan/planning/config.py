@@ -78,8 +78,8 @@ class SamplingConfig:
                 raise ValueError(f"SamplingConfig.{name} must be positive")
         if not 0 < self.p_coll_max < 1 or self.keep_lowest < 1 or self.n_theta_side < 0:
             raise ValueError("SamplingConfig needs 0 < p_coll_max < 1, keep_lowest >= 1, n_theta_side >= 0")
-        if self.min_goals < 0 or self.densify_rounds < 0:
-            raise ValueError("SamplingConfig needs min_goals >= 0 and densify_rounds >= 0")
+        if self.min_goals < 0 or self.densify_rounds < 0 or self.warm_grid_steps < 1:
+            raise ValueError("SamplingConfig needs min_goals >= 0, densify_rounds >= 0 and warm_grid_steps >= 1")
 
     @property
     def n_steps(self) -> int:
