@@ -14,6 +14,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ORDER = [
     ("summary.md", "Summary"),
+    ("session23.md", "2026-12-24 (session 23): far obstacles left out, >= 800 candidates per cycle, a warm goal grid "
+                     "(issue 14); dev-600 under constant velocity"),
     ("session22.md", "2026-12-24 (session 22): the group maximum of the risk stage, a faster refinement (issue 14)"),
     ("session21.md", "2026-12-24 (session 21): the ablation table under WaleNet with today's hybrid (issue 13); "
                      "faster cos/sin, exp, inference and baseline (issue 14)"),

@@ -587,8 +587,8 @@ def test_goals_below_the_threshold_outside_the_domain_do_not_force_the_fallback(
     planner = HybridPlanner(HybridConfig(sampling=SamplingConfig(domain_first=first)), model=cut)
     real_goals = planner._goals
 
-    def goals(ego, road, predictions, counts, timings):
-        g, p = real_goals(ego, road, predictions, counts, timings)
+    def goals(ego, road, predictions, counts, timings, *rest):
+        g, p = real_goals(ego, road, predictions, counts, timings, *rest)
         return g, np.where(g.xy[:, 1] < 0.5, 0.0, 0.5)  # the low-risk goals are the cut ones
 
     monkeypatch.setattr(planner, "_goals", goals)
