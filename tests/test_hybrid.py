@@ -522,29 +522,20 @@ def test_an_ablation_variant_uses_its_risk_model_in_every_stage(tmp_path, model,
     from riskplan.scenario.prediction import CovarianceModel, GroundTruthPredictor
 
     used = []
-    real_traj, real_pose, real_max = hy.trajectory_risk, hy.pose_risk, hy.trajectory_max_risk
-    real_steps = hy.trajectory_step_risk
 
-    def steps(*a, **k):
-        used.append(("steps", a[4] if len(a) > 4 else k.get("method")))
-        return real_steps(*a, **k)
+    def spy(kind: str, name: str, method_at: int):
+        real = getattr(hy, name)
 
-    def cand(*a, **k):
-        used.append(("candidates", a[4] if len(a) > 4 else k.get("method")))
-        return real_max(*a, **k)
+        def wrapped(*a, **k):
+            used.append((kind, a[method_at] if len(a) > method_at else k.get("method")))
+            return real(*a, **k)
 
-    def traj(*a, **k):
-        used.append(("trajectory", a[4] if len(a) > 4 else k.get("method")))
-        return real_traj(*a, **k)
+        monkeypatch.setattr(hy, name, wrapped)
 
-    def pose(*a, **k):
-        used.append(("goal", a[6] if len(a) > 6 else k.get("method")))
-        return real_pose(*a, **k)
-
-    monkeypatch.setattr(hy, "trajectory_risk", traj)
-    monkeypatch.setattr(hy, "pose_risk", pose)
-    monkeypatch.setattr(hy, "trajectory_max_risk", cand)
-    monkeypatch.setattr(hy, "trajectory_step_risk", steps)
+    spy("trajectory", "trajectory_risk", 4)
+    spy("goal", "pose_risk", 6)
+    spy("candidates", "trajectory_max_risk", 4)
+    spy("steps", "trajectory_step_risk", 4)
     sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
                                              + np.outer(np.arange(120), [1.0, 0, 0, 0])])
     pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)

@@ -42,6 +42,13 @@ from riskplan.vehicle.model import rk4_step, rollout
 from riskplan.vehicle.params import BMW_320I, VehicleParams
 
 
+def _coarsened(sc: SamplingConfig, dx: float, dy: float, n_ok: int) -> tuple[float, float]:
+    """Grid densities [m] scaled up from ``dx, dy`` (where ``n_ok`` goals were below the threshold)
+    so that about 1.1 min_goals would be, never coarser than the configured dx, dy."""
+    g = np.sqrt(n_ok / (1.1 * sc.min_goals))
+    return min(sc.dx, dx * g), min(sc.dy, dy * g)
+
+
 class HybridPlanner:
     """MP-RBFN candidates + exact risk + cost ranking (+ MPC refinement).
 
@@ -240,8 +247,8 @@ class HybridPlanner:
         their risk. With ``warm_grid`` the grid starts at the density the previous cycle chose."""
         sc, p, cfg = self.config.sampling, self.params, self.config
         dx, dy = sc.dx, sc.dy
-        warm = sc.warm_grid and sc.min_goals > 0 and self._grid is not None \
-            and 0 < time_step - self._grid[0] <= sc.warm_grid_steps
+        warm_on = sc.warm_grid and sc.min_goals > 0
+        warm = warm_on and self._grid is not None and 0 < time_step - self._grid[0] <= sc.warm_grid_steps
         if warm:
             dx, dy = self._grid[1], self._grid[2]
         t_risk = 0.0
@@ -261,18 +268,16 @@ class HybridPlanner:
             # resampled coarser in the same cycle, so no cycle carries many times min_goals
             if warm and rnd == 0 and rnd < sc.densify_rounds and n_ok > 1.5 * sc.min_goals \
                     and (dx < sc.dx or dy < sc.dy):
-                g = np.sqrt(n_ok / (1.1 * sc.min_goals))
-                dx, dy = min(sc.dx, dx * g), min(sc.dy, dy * g)
+                dx, dy = _coarsened(sc, dx, dy, n_ok)
                 continue
             # no goal below the threshold: a finer grid would not give many (keep_lowest applies)
             if n_ok >= sc.min_goals or n_ok == 0 or rnd == sc.densify_rounds or (dx <= sc.min_dx and dy <= sc.min_dy):
                 break
             f = min(3.0, 1.05 * np.sqrt(sc.min_goals / max(n_ok, 1)))
             dx, dy = max(sc.min_dx, dx / f), max(sc.min_dy, dy / f)
-        if sc.warm_grid and sc.min_goals > 0 and n_ok > 0:
+        if warm_on and n_ok > 0:
             # the next cycle starts here, or coarser in proportion where this gave too many
-            g = np.sqrt(n_ok / (1.1 * sc.min_goals)) if n_ok > 1.3 * sc.min_goals else 1.0
-            self._grid = (time_step, min(sc.dx, dx * g), min(sc.dy, dy * g))
+            self._grid = (time_step, *(_coarsened(sc, dx, dy, n_ok) if n_ok > 1.3 * sc.min_goals else (dx, dy)))
         counts["goals_sampled"] = n_grid
         counts["rejected_goal_road"] = n_grid - len(goals)
         counts["grid_rounds"] = rnd + 1

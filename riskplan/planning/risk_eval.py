@@ -61,17 +61,17 @@ def pose_risk(xy: np.ndarray, theta: np.ndarray, pred: Predictions, step: int, e
     obs_xy = np.where(pred.valid[:, step, None], pred.xy[:, step], _FAR)
     c = footprint_centers(xy, theta, params)
     cov = pred.cov[:, step]
-    if method == "exact":  # far obstacles left out (far_obstacles), only the pairs that can hold the maximum
+    # the exact kernel gives 0 for every pair of a far obstacle: those are left out
+    near = ~far_obstacles(c[:, None], obs_xy[:, None], cov[:, None], pred.size, ego_sigma, params) \
+        if method == "exact" else np.ones(len(cov), bool)
+    if not near.any():
+        return np.zeros(g)
+    args = (c[:, None], theta[:, None], (ego_sigma**2) * np.eye(2), np.array(params.size),
+            obs_xy[near][None], pred.heading[None, near, step], cov[near][None], pred.size[near][None])
+    if method == "exact":  # only the pairs that can hold the maximum are evaluated
         from riskplan.risk import collision_probability_max
 
-        near = ~far_obstacles(c[:, None], obs_xy[:, None], cov[:, None], pred.size, ego_sigma, params)
-        if not near.any():
-            return np.zeros(g)
-        return collision_probability_max(c[:, None], theta[:, None], (ego_sigma**2) * np.eye(2), np.array(params.size),
-                                         obs_xy[near][None], pred.heading[None, near, step], cov[near][None],
-                                         pred.size[near][None], n_reduce=1, validate=False)
-    args = (c[:, None], theta[:, None], (ego_sigma**2) * np.eye(2), np.array(params.size),
-            obs_xy[None], pred.heading[None, :, step], cov[None], pred.size[None])
+        return collision_probability_max(*args, n_reduce=1, validate=False)
     return _probability_fn(method)(*args, validate=False).max(axis=1)
 
 
@@ -129,6 +129,15 @@ def _trajectory_args(states: np.ndarray, pred: Predictions, ego_sigma: float, pa
             np.swapaxes(cov[near], 0, 1)[None], pred.size[near][None, None])
 
 
+def _hold_last_step(p_steps: np.ndarray, n1: int) -> np.ndarray:
+    """Per-step values (C, K - 1) extended to (C, N) by holding the last one (predictions shorter
+    than the trajectory's N + 1 = ``n1`` states)."""
+    k1 = p_steps.shape[1] + 1
+    if k1 < n1:
+        p_steps = np.concatenate([p_steps, np.repeat(p_steps[:, -1:], n1 - k1, axis=1)], axis=1)
+    return p_steps
+
+
 def trajectory_max_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
                         params: VehicleParams = BMW_320I, method: str = "exact") -> np.ndarray:
     """P_c,zeta (C,) of :func:`trajectory_risk` without the per-step values.
@@ -159,12 +168,9 @@ def trajectory_step_risk(states: np.ndarray, pred: Predictions, ego_sigma: float
         return trajectory_risk(states, pred, ego_sigma, params, method)[1]
     from riskplan.risk import collision_probability_max
 
-    k = min(n1, pred.n_steps)
     p_steps = collision_probability_max(*_trajectory_args(states, pred, ego_sigma, params), n_reduce=1,
                                         validate=False)
-    if k < n1:
-        p_steps = np.concatenate([p_steps, np.repeat(p_steps[:, -1:], n1 - k, axis=1)], axis=1)
-    return p_steps
+    return _hold_last_step(p_steps, n1)
 
 
 def trajectory_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
@@ -193,8 +199,7 @@ def trajectory_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
         p_steps = np.zeros((c, k - 1))
     else:
         p_steps = collision_probability(*args, validate=False).max(axis=-1)
-    if k < n1:
-        p_steps = np.concatenate([p_steps, np.repeat(p_steps[:, -1:], n1 - k, axis=1)], axis=1)
+    p_steps = _hold_last_step(p_steps, n1)
     return p_steps.max(axis=1), p_steps
 
 

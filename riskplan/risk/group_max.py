@@ -81,7 +81,8 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
     ``fast``, ``d2_cut``: the Owen's T rules of the budget. ``evaluated[0]`` receives the number of
     pairs whose probability was computed.
     """
-    idx = np.zeros(max(shape.shape[0], 1), dtype=np.int64)
+    nd = shape.shape[0]
+    idx = np.zeros(max(nd, 1), dtype=np.int64)
     ke = evx.shape[1]
     ko = ovx.shape[1]
     cx = np.empty(ke + ko)
@@ -95,7 +96,6 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
     x2 = x_prune * x_prune
     # the innermost axis is walked by its strides, the multi-index of the outer axes advanced once
     # per row of it (n_group is a multiple of the innermost extent: groups are trailing axes)
-    nd = shape.shape[0]
     last = shape[nd - 1]
     es_last = e_strides[nd - 1]
     os_last = o_strides[nd - 1]

@@ -151,6 +151,7 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
         if nd > 1:
             ie, io = advance(idx, outer, e_outer, o_outer, ie, io)
 
+
 @nb.njit(cache=True, fastmath=False)
 def pair_kernel(method: int, shape: np.ndarray, e_strides: np.ndarray, o_strides: np.ndarray,
                 exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray, evy: np.ndarray, erad: np.ndarray,
