@@ -30,6 +30,7 @@ from torch import nn
 
 from riskplan.primitives.activations import FLOOR, activations_into
 from riskplan.primitives.baseline_kernel import add_baseline_into
+from riskplan.primitives.gemm import linear
 from riskplan.primitives.polynomial import min_jerk_profile_basis
 
 N_IN = 5
@@ -241,6 +242,9 @@ class FusedMPRBFN:
             k = W.shape[0]
             self.W = W.view(k, n1, N_STATE).permute(0, 2, 1).reshape(k, -1).contiguous().float()
             self.b = (net.b * net.out_scale).view(n1, N_STATE).T.reshape(-1).contiguous().float()
+            # transposed copies, (out, in), the layout of :func:`riskplan.primitives.gemm.linear`
+            self._U_t = self.U.T.contiguous() if self.U is not None else None
+            self._W_t = self.W.T.contiguous()
             self.bv, self.bl = net.bv.float(), net.bl.float()
         self._A_np = np.ascontiguousarray(self.A.numpy())  # the same memory, for the compiled pass
         self._a_np = np.ascontiguousarray(self.a.numpy())
@@ -258,8 +262,9 @@ class FusedMPRBFN:
         activations stay in the core's L2 cache between the compiled activation pass
         (:func:`riskplan.primitives.activations.activations_into`: affine map and ``exp`` in one
         pass, 2.6x the four torch passes it replaced) and the output products (for 2000 queries
-        the whole (B, K) array is 16 MB). The rows are independent, so the result is the same as
-        in one block.
+        the whole (B, K) array is 16 MB). The products run on
+        :func:`riskplan.primitives.gemm.linear` (oneDNN where torch has it: on the AMD machines here
+        five times MKL's float32 rate).
         """
         qn = np.ascontiguousarray(qe.detach().numpy(), dtype=np.float32)
         phi_all = np.empty((min(len(qn), INFERENCE_BLOCK), self.A.shape[1]), dtype=np.float32)
@@ -268,9 +273,9 @@ class FusedMPRBFN:
             phi = phi_all[:len(q)]
             activations_into(q, self._A_np, self._a_np, phi)  # phi = exp(-min(r^2, 80)), r = q A + a
             r = torch.from_numpy(phi)
-            if self.U is not None:
-                r = r @ self.U
-            torch.addmm(self.b, r, self.W, out=out[a:a + INFERENCE_BLOCK])
+            if self._U_t is not None:
+                r = linear(r, self._U_t)
+            out[a:a + INFERENCE_BLOCK] = linear(r, self._W_t, self.b)
         return out
 
     def add_baseline(self, qe: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
