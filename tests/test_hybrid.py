@@ -535,7 +535,7 @@ def test_an_ablation_variant_uses_its_risk_model_in_every_stage(tmp_path, model,
     spy("trajectory", "trajectory_risk", 4)
     spy("goal", "pose_risk", 6)
     spy("candidates", "trajectory_max_risk", 4)
-    spy("steps", "trajectory_step_risk", 4)
+    spy("steps", "trajectory_discounted_risk", 6)
     sc = _scene(tmp_path, dynamic_obstacles=[np.tile([30.0, 3.5, 0.0, 10.0], (120, 1))
                                              + np.outer(np.arange(120), [1.0, 0, 0, 0])])
     pred = GroundTruthPredictor(CovarianceModel(variance=4000.0)).predict(sc.obstacles, 0, 30, sc.dt)
@@ -647,6 +647,19 @@ def test_per_step_risk_of_the_group_maximum_equals_every_pair(model):
                         size=pred.size, valid=valid[:, :12])  # fewer prediction steps than the horizon
     np.testing.assert_allclose(trajectory_step_risk(states, short, 0.1), trajectory_risk(states, short, 0.1)[1],
                                rtol=0, atol=1e-12)
+    # the discounted measure of the degraded ranking: one weighted group maximum over steps and
+    # obstacles, against every pair weighted step by step (and a weight that decides the order)
+    from riskplan.planning.risk_eval import trajectory_discounted_risk
+
+    for tau in (0.3, 1.5, 1e9):
+        w = np.exp(-0.1 * np.arange(1, n1) / tau)
+        for pr in (pred, short):
+            steps_all = trajectory_risk(states, pr, 0.1)[1]
+            want = (steps_all * w[: steps_all.shape[1]]).max(axis=1)
+            got_d = trajectory_discounted_risk(states, pr, 0.1, 0.1, tau)
+            np.testing.assert_allclose(got_d, want, rtol=0, atol=1e-12)
+    w = np.exp(-0.1 * np.arange(1, n1) / 0.3)
+    assert np.argmax(ref * w, axis=1).tolist() != np.argmax(ref, axis=1).tolist()  # the weights matter here
 
 
 def test_the_goal_grid_starts_where_the_previous_cycle_ended(tmp_path, model):

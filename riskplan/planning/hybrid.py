@@ -29,9 +29,9 @@ from riskplan.planning.registry import register
 from riskplan.planning.risk_eval import (
     footprint_centers,
     pose_risk,
+    trajectory_discounted_risk,
     trajectory_max_risk,
     trajectory_risk,
-    trajectory_step_risk,
 )
 from riskplan.planning.sampling import footprint_on_road, sample_goals
 from riskplan.planning.timing import GoalTiming, timed_road
@@ -353,8 +353,10 @@ class HybridPlanner:
         p_traj = trajectory_max_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)
 
         @functools.cache
-        def p_steps() -> np.ndarray:
-            return trajectory_step_risk(states, obs.predictions, sc.ego_sigma, p, cfg.risk_method)
+        def p_disc() -> np.ndarray:
+            # the discounted measure in one weighted group maximum (not every step's maximum)
+            return trajectory_discounted_risk(states, obs.predictions, sc.ego_sigma, obs.dt, cfg.degraded_tau,
+                                              p, cfg.risk_method)
 
         self.last_candidates = (states, p_traj)  # for rendering: (M, N + 1, 5) states, (M,) probabilities
         t4 = time.perf_counter()
@@ -371,7 +373,7 @@ class HybridPlanner:
         # the risk threshold on the trajectory collision probability (paper: candidates are ranked
         # "using a multi-objective cost and a risk threshold"), then the lateral road bounds
         ok = feas.copy()
-        p_thr = self._discounted(p_steps(), obs.dt) if cfg.threshold_on == "discounted" else p_traj
+        p_thr = p_disc() if cfg.threshold_on == "discounted" else p_traj
         if cfg.use_threshold:
             ok &= p_thr <= sc.p_coll_max
         counts["rejected_traj_risk"] = int((feas & ~ok).sum())
@@ -389,7 +391,7 @@ class HybridPlanner:
         # "discounted" the discounted collision probability first, the cost breaking ties
         rank = None
         if degraded and cfg.degraded_rank == "discounted":  # p_thr is that already under threshold_on="discounted"
-            rank = p_thr if cfg.threshold_on == "discounted" else self._discounted(p_steps(), obs.dt)
+            rank = p_thr if cfg.threshold_on == "discounted" else p_disc()
         # the lateral road bounds, relative to where the ego is: a candidate is off the road when
         # it leaves them by more than the ego's footprint already does now (a car starting close
         # to the edge of a narrow lane must not make every candidate "off the road")
@@ -538,7 +540,7 @@ class HybridPlanner:
             else:  # refined_competes: every refined attempt failed only P_coll,max
                 counts["degraded"] = 1
                 counts["refined_competes"] = 1
-                rank = self._discounted(p_steps(), obs.dt) if discount else None
+                rank = p_disc() if discount else None
                 selected = f"refined #{int(idx)} (P = {p_ref:.2e}), {res.status}{late}"
             return self._fallback(obs, road, reason, timings, counts, t0, states, p_traj, terms["total"],
                                   selected=traj, selected_status=selected, feas=feas, rank=rank, tried=failed)

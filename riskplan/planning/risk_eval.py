@@ -173,6 +173,35 @@ def trajectory_step_risk(states: np.ndarray, pred: Predictions, ego_sigma: float
     return _hold_last_step(p_steps, n1)
 
 
+def trajectory_discounted_risk(states: np.ndarray, pred: Predictions, ego_sigma: float, dt: float, tau: float,
+                               params: VehicleParams = BMW_320I, method: str = "exact") -> np.ndarray:
+    """The discounted trajectory risk ``max_k P_k exp(-k dt / tau)`` (C,), ``P_k`` the per-step
+    values of :func:`trajectory_step_risk` (steps k = 1..N).
+
+    With ``method="exact"`` one weighted group maximum over each candidate's steps and obstacles
+    (:func:`riskplan.risk.collision_probability_max` with ``row_weights``): only the pairs whose
+    weighted bound exceeds the largest weighted probability found so far are evaluated, as for
+    :func:`trajectory_max_risk`, instead of every step's maximum. Equal to the per-step form
+    within the pair error budget (1e-12); the steps that :func:`trajectory_step_risk` holds at
+    the last predicted value (predictions shorter than the trajectory) carry smaller weights and
+    never hold the maximum.
+
+    Parameters
+    ----------
+    dt : step [s]; tau : discount time constant [s] (``HybridConfig.degraded_tau``)
+    """
+    c, n1 = states.shape[:2]
+    t = dt * np.arange(1, n1)
+    if method != "exact" or pred.n_obstacles == 0 or c == 0 or min(n1, pred.n_steps) < 2:
+        p_steps = trajectory_step_risk(states, pred, ego_sigma, params, method)
+        return (p_steps * np.exp(-t / tau)).max(axis=1) if p_steps.size else np.zeros(c)
+    from riskplan.risk import collision_probability_max
+
+    k = min(n1, pred.n_steps)
+    return collision_probability_max(*_trajectory_args(states, pred, ego_sigma, params), n_reduce=2,
+                                     validate=False, row_weights=np.exp(-t[: k - 1] / tau))
+
+
 def trajectory_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,
                     params: VehicleParams = BMW_320I, method: str = "exact") -> tuple[np.ndarray, np.ndarray]:
     """Trajectory collision probability P_c,zeta = max over steps and obstacles.

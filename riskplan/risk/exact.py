@@ -160,7 +160,7 @@ def collision_probability_max(
     ego_xy: np.ndarray, ego_heading: np.ndarray, ego_cov: np.ndarray, ego_size: np.ndarray,
     obs_xy: np.ndarray, obs_heading: np.ndarray, obs_cov: np.ndarray, obs_size: np.ndarray,
     *, n_reduce: int, validate: bool = True, prune_tol: float = DEFAULT_PRUNE_TOL,
-    return_evaluated: bool = False,
+    return_evaluated: bool = False, row_weights: np.ndarray | None = None,
 ):
     """The largest exact collision probability over the trailing ``n_reduce`` batch axes.
 
@@ -175,6 +175,10 @@ def collision_probability_max(
     n_reduce : how many trailing axes of the broadcast batch shape are reduced (>= 1)
     validate, prune_tol : as :func:`collision_probability`
     return_evaluated : also return the number of pairs evaluated
+    row_weights : optional weights in [0, 1], one per entry of the reduced axes but the last
+        (shape ``batch_shape[-n_reduce:-1]``, e.g. (T,) for ``n_reduce=2`` over (steps, obstacles)):
+        the result is then the largest *weighted* probability, ``max w P`` (a discounted
+        trajectory risk), with the same pruning and within ``prune_tol``
 
     Returns
     -------
@@ -189,12 +193,22 @@ def collision_probability_max(
                          f"got {n_reduce!r}")
     kept = tuple(shape[: len(shape) - n_reduce])
     n_group = int(np.prod(shape[len(shape) - n_reduce:]))
+    rows = tuple(shape[len(shape) - n_reduce: -1])
+    if row_weights is None:
+        row_w = np.ones(max(int(np.prod(rows)), 1))
+    else:
+        row_w = np.asarray(row_weights, dtype=np.float64)
+        if row_w.shape != rows or not np.all((row_w >= 0.0) & (row_w <= 1.0)):
+            raise ValueError(f"row_weights: expected shape {rows} with values in [0, 1], got shape "
+                             f"{row_w.shape}")
+        row_w = np.ascontiguousarray(row_w.ravel()) if row_w.size else np.ones(1)
     out = np.zeros(int(np.prod(kept)))
     evaluated = np.zeros(1, dtype=np.int64)
     if n_group and out.size:
         x = prune_sigmas(prune_tol)
         fast, d2_cut = error_budget(prune_tol)
         group_max_kernel(n_group, shp, est, ost, ego.xy, ego.cov, ego.vx, ego.vy, ego.rad, obs.xy, obs.cov,
-                         obs.vx, obs.vy, obs.rad, x, fast, d2_cut, out, evaluated)
+                         obs.vx, obs.vy, obs.rad, x, fast, d2_cut, row_w, row_weights is not None, out,
+                         evaluated)
     out = out.reshape(kept)
     return (out, int(evaluated[0])) if return_evaluated else out

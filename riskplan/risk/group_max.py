@@ -70,16 +70,22 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
                      exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray, evy: np.ndarray, erad: np.ndarray,
                      oxy: np.ndarray, ocov: np.ndarray, ovx: np.ndarray, ovy: np.ndarray, orad: np.ndarray,
                      x_prune: float, fast: bool,
-                     d2_cut: float, out: np.ndarray, evaluated: np.ndarray) -> None:
-    """``out[g]`` = the largest exact pair probability of group ``g`` (one thread).
+                     d2_cut: float, row_w: np.ndarray, weighted: bool, out: np.ndarray,
+                     evaluated: np.ndarray) -> None:
+    """``out[g]`` = the largest exact pair probability of group ``g`` (one thread), or with
+    ``weighted`` the largest weighted one, ``max w[r] P`` over the pairs of the group, ``r`` the
+    pair's row in the group (its index over the group's axes without the innermost one: the step
+    of a candidate's (steps, obstacles) group).
 
     The flat C-order batch over ``shape`` (strides as in :func:`riskplan.risk.kernel.pair_kernel`)
     is cut into ``out.shape[0]`` consecutive groups of ``n_group`` pairs (the trailing axes).
     ``erad, orad``: the largest vertex distances of the rows (the pair kernel's cheaper radius
     bound is tried first). ``x_prune``: pairs with ``z >= x_prune`` (``Q(z)`` below the error
     budget) are not evaluated;
-    ``fast``, ``d2_cut``: the Owen's T rules of the budget. ``evaluated[0]`` receives the number of
-    pairs whose probability was computed.
+    ``fast``, ``d2_cut``: the Owen's T rules of the budget. ``row_w``: (n_group / innermost
+    extent,) weights in [0, 1], read only with ``weighted`` (the pairs are then taken in order of
+    decreasing weighted bound ``w Q(z)``, and the same stop rule holds for it). ``evaluated[0]``
+    receives the number of pairs whose probability was computed.
     """
     nd = shape.shape[0]
     idx = np.zeros(max(nd, 1), dtype=np.int64)
@@ -88,6 +94,7 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
     cx = np.empty(ke + ko)
     cy = np.empty(ke + ko)
     zs = np.empty(n_group)
+    ws = np.empty(n_group)
     ies = np.empty(n_group, dtype=np.int64)
     ios = np.empty(n_group, dtype=np.int64)
     ie = 0
@@ -104,7 +111,7 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
     o_outer = o_strides[: nd - 1]
     for g in range(out.shape[0]):
         n = 0
-        for _ in range(n_group // last):
+        for row in range(n_group // last):
             a = ie
             b = io
             for _t in range(last):
@@ -114,6 +121,8 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
                     z = _bound_z(mux, muy, s11, s12, s22, evx[a], evy[a], ovx[b], ovy[b])
                     if z < x_prune:
                         zs[n] = z
+                        if weighted:
+                            ws[n] = row_w[row]
                         ies[n] = a
                         ios[n] = b
                         n += 1
@@ -122,7 +131,7 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
             if nd > 1:
                 ie, io = advance(idx, outer, e_outer, o_outer, ie, io)
         best = 0.0
-        if n > 0:
+        if n > 0 and not weighted:
             order = np.argsort(zs[:n])          # decreasing bound
             for t in range(n):
                 j = order[t]
@@ -133,6 +142,22 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
                 mux, muy, s11, s12, s22, eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
                 p = pair_value(a, b, METHOD_EXACT, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy,
                                fast, d2_cut)
+                n_eval += 1
+                if p > best:
+                    best = p
+        elif n > 0:
+            for t in range(n):                  # zs now holds the weighted bounds w Q(z)
+                zs[t] = ws[t] * 0.5 * math.erfc(zs[t] * _INV_SQRT2)
+            order = np.argsort(-zs[:n])         # decreasing weighted bound
+            for t in range(n):
+                j = order[t]
+                if zs[j] <= best:
+                    break                       # this pair and every later one: w P <= w Q(z) <= best
+                a = ies[j]
+                b = ios[j]
+                mux, muy, s11, s12, s22, eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
+                p = ws[j] * pair_value(a, b, METHOD_EXACT, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy,
+                                       cx, cy, fast, d2_cut)
                 n_eval += 1
                 if p > best:
                     best = p

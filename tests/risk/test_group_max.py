@@ -130,6 +130,32 @@ def test_support_bound_holds_and_is_tighter_than_the_radius_bound():
     assert tighter > n // 4
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_weighted_group_max_equals_the_weighted_max_of_all_pairs(seed):
+    """row_weights (a discounted trajectory risk): max_k w_k max_m P(k, m) over every pair, and
+    fewer evaluations than pairs the pruning leaves; n_reduce=3 weights the (C, K) rows."""
+    args = _planner_like(20 + seed, lo=0.2, hi=1.5)
+    full = collision_probability(*args)
+    k = full.shape[1]
+    w = np.exp(-0.1 * np.arange(1, k + 1) / (0.3 + seed))
+    ref = (full * w[None, :, None]).max(axis=(1, 2))
+    got, n_eval = collision_probability_max(*args, n_reduce=2, row_weights=w, return_evaluated=True)
+    assert ref.max() > 1e-3
+    assert np.abs(got - ref).max() <= 1e-12
+    assert 0 < n_eval < int((full > 0).sum())
+    w2 = np.random.default_rng(seed).uniform(0.0, 1.0, full.shape[:2])
+    three = collision_probability_max(*args, n_reduce=3, row_weights=w2)
+    assert abs(float(three) - (full * w2[..., None]).max()) <= 1e-12
+
+
+def test_bad_row_weights_are_refused():
+    args = _planner_like(0, c=3, k=4, m=2)
+    with pytest.raises(ValueError, match="row_weights"):
+        collision_probability_max(*args, n_reduce=2, row_weights=np.ones(3))
+    with pytest.raises(ValueError, match="row_weights"):
+        collision_probability_max(*args, n_reduce=2, row_weights=np.full(4, 1.5))
+
+
 def test_bad_reduce_axes_are_refused():
     args = _planner_like(0, c=3, k=4, m=2)
     with pytest.raises(ValueError, match="n_reduce"):
