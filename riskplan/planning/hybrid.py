@@ -354,9 +354,13 @@ class HybridPlanner:
 
         @functools.cache
         def p_disc() -> np.ndarray:
-            # the discounted measure in one weighted group maximum (not every step's maximum)
-            return trajectory_discounted_risk(states, obs.predictions, sc.ego_sigma, obs.dt, cfg.degraded_tau,
-                                              p, cfg.risk_method)
+            # the discounted measure in one weighted group maximum (not every step's maximum); its
+            # time is a stage of its own ("discounted_risk"), not part of the stage that needs it
+            t = time.perf_counter()
+            r = trajectory_discounted_risk(states, obs.predictions, sc.ego_sigma, obs.dt, cfg.degraded_tau,
+                                           p, cfg.risk_method)
+            timings["discounted_risk"] = time.perf_counter() - t
+            return r
 
         self.last_candidates = (states, p_traj)  # for rendering: (M, N + 1, 5) states, (M,) probabilities
         t4 = time.perf_counter()
@@ -411,7 +415,7 @@ class HybridPlanner:
             counts["kept_least_off_road"] = int(rescued.sum())
             ok = rescued
         t5 = time.perf_counter()
-        timings["cost"] = t5 - t4
+        timings["cost"] = t5 - t4 - timings.get("discounted_risk", 0.0)
         acceptable = np.flatnonzero(ok)
         if rank is None:
             order = acceptable[np.argsort(terms["total"][acceptable], kind="stable")]
