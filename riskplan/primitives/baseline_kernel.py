@@ -19,7 +19,7 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["add_baseline_into"]
+__all__ = ["add_baseline_into", "add_baseline_rows"]
 
 _TAN_PI_8 = math.tan(math.pi / 8)
 _PI_2 = 0.5 * math.pi
@@ -84,7 +84,102 @@ def _curve(u: float, chord: float, xf: float, yf: float, ax: float, ay: float,
 @nb.njit(cache=True, error_model="numpy")
 def add_baseline_into(qe: np.ndarray, bv: np.ndarray, bl: np.ndarray, t: np.ndarray, wheelbase: float,
                       delta_max: float, v_max: float, out: np.ndarray) -> None:
-    """Add the Hermite baseline of start-frame queries to ``out`` (in place).
+    """Add the Hermite baseline of start-frame queries to ``out`` (in place), vectorised.
+
+    The same formulas in the same order as :func:`add_baseline_rows` (bit-for-bit the same
+    result), with the loops turned round: the per-query constants first, then for each step
+    ``k`` one loop over the queries, which the compiler vectorises (the step loop of 31
+    iterations left most points to the scalar remainder of the vectorised loop), into a
+    (5, N + 1, B) float64 buffer that is added to ``out`` at the end.
+
+    Parameters
+    ----------
+    qe : (B, 5) float32 [v0, delta0, xf, yf, thetaf] in the start frame [m/s, rad, m, m, rad]
+    bv, bl : (2, N + 1) float32 minimum-jerk profile basis (position and speed rows)
+    t : (N + 1,) float32 normalised time of the steps (torch.linspace(0, 1, N + 1))
+    wheelbase, delta_max, v_max : [m, rad, m/s]
+    out : (B, 5, N + 1) float32 state-major [x, y, v, delta, theta]; the baseline is added
+    """
+    n_b = qe.shape[0]
+    n1 = t.shape[0]
+    v0a = np.empty(n_b)
+    gain = np.empty(n_b)       # d0 - delta_first
+    xfa = np.empty(n_b)
+    yfa = np.empty(n_b)
+    thfa = np.empty(n_b)
+    chorda = np.empty(n_b)
+    lengtha = np.empty(n_b)
+    lenca = np.empty(n_b)
+    zeroa = np.empty(n_b, dtype=np.bool_)
+    axa = np.empty(n_b)
+    aya = np.empty(n_b)
+    for b in range(n_b):
+        v0 = np.float64(qe[b, 0])
+        d0 = np.float64(qe[b, 1])
+        xf = np.float64(qe[b, 2])
+        yf = np.float64(qe[b, 3])
+        thf = np.float64(qe[b, 4])
+        chord = math.sqrt(xf * xf + yf * yf)
+        phi = math.atan2(yf, xf)
+        length = chord * (1.0 + (phi * phi + (thf - phi) ** 2) / 12.0)
+        zero = length <= 1e-9
+        len_c = max(length, 1e-9)
+        ax = chord * math.cos(thf)
+        ay = chord * math.sin(thf)
+        u_first = min(max((v0 * bv[0, 0] + length * bl[0, 0]) / len_c, 0.0), 1.0)
+        u_first = np.float64(t[0]) if zero else u_first
+        delta_first = _curve(u_first, chord, xf, yf, ax, ay, wheelbase)[3]
+        v0a[b] = v0
+        gain[b] = d0 - delta_first
+        xfa[b] = xf
+        yfa[b] = yf
+        thfa[b] = thf
+        chorda[b] = chord
+        lengtha[b] = length
+        lenca[b] = len_c
+        zeroa[b] = zero
+        axa[b] = ax
+        aya[b] = ay
+    acc = np.empty((5, n1, n_b))
+    for k in range(n1):
+        tk = np.float64(t[k])
+        bv0 = np.float64(bv[0, k])
+        bl0 = np.float64(bl[0, k])
+        bv1 = np.float64(bv[1, k])
+        bl1 = np.float64(bl[1, k])
+        first = k == 0
+        last = k == n1 - 1
+        for b in range(n_b):
+            v0 = v0a[b]
+            length = lengtha[b]
+            thf = thfa[b]
+            s = v0 * bv0 + length * bl0
+            v = v0 * bv1 + length * bl1
+            v = min(max(v, 0.0), v_max)
+            u = min(max(s / lenca[b], 0.0), 1.0)
+            u = tk if zeroa[b] else u
+            x, y, th, delta = _curve(u, chorda[b], xfa[b], yfa[b], axa[b], aya[b], wheelbase)
+            th = th + _TWO_PI * np.rint((thf * u - th) * _INV_TWO_PI)
+            th = 0.0 if first else th
+            th = thf if last else th
+            delta = delta + gain[b] * (1.0 - tk)
+            delta = min(max(delta, -delta_max), delta_max)
+            acc[0, k, b] = x
+            acc[1, k, b] = y
+            acc[2, k, b] = v
+            acc[3, k, b] = delta
+            acc[4, k, b] = th
+    for b in range(n_b):
+        for i in range(5):
+            for k in range(n1):
+                out[b, i, k] += acc[i, k, b]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def add_baseline_rows(qe: np.ndarray, bv: np.ndarray, bl: np.ndarray, t: np.ndarray, wheelbase: float,
+                      delta_max: float, v_max: float, out: np.ndarray) -> None:
+    """Add the Hermite baseline of start-frame queries to ``out`` (in place), query by query (the
+    reference form of :func:`add_baseline_into`, kept for the tests).
 
     Parameters
     ----------

@@ -60,3 +60,24 @@ def test_atan_and_atan2_against_math():
     xs = np.concatenate([rng.normal(size=5000), [1.0, 1.0, -1.0, -1.0, 0.0, 0.0]])
     assert max(abs(_atan2(y, x) - math.atan2(y, x)) for y, x in zip(ys, xs, strict=True)) <= 1e-9
     assert _atan2(0.0, 0.0) == 0.0 and _atan2(-0.0, -1.0) == -math.pi
+
+
+def test_vectorised_kernel_equals_the_row_form_bit_for_bit():
+    """add_baseline_into (loops turned round, vectorised) against add_baseline_rows (query by
+    query): the same float64 operations in the same order, so the same float32 bits, on random,
+    degenerate and partial-vector batch sizes."""
+    from riskplan.primitives.baseline_kernel import add_baseline_rows
+
+    rng = np.random.default_rng(4)
+    bv, bl = (np.ascontiguousarray(b, dtype=np.float32) for b in min_jerk_profile_basis(3.0, 30))
+    t = torch.linspace(0.0, 1.0, 31, dtype=torch.float32).numpy()
+    for n in (1, 7, 8, 9, 2003):
+        qe = np.stack([rng.uniform(0, 28, n), rng.uniform(-0.6, 0.6, n), rng.uniform(-5, 90, n),
+                       rng.uniform(-20, 20, n), rng.uniform(-3.2, 3.2, n)], 1).astype(np.float32)
+        qe[::5, 2:4] = 0.0                                   # zero chord
+        qe[::7, 0] = 0.0
+        start = rng.normal(size=(n, 5, 31)).astype(np.float32)  # added onto a network output
+        a, b = start.copy(), start.copy()
+        add_baseline_into(qe, bv, bl, t, 2.5788, 0.910, 28.0, a)
+        add_baseline_rows(qe, bv, bl, t, 2.5788, 0.910, 28.0, b)
+        np.testing.assert_array_equal(a, b)
