@@ -14,6 +14,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ORDER = [
     ("summary.md", "Summary"),
+    ("session24.md", "2026-12-25 (session 24): inference on oneDNN, a vectorised baseline, the discounted risk as one "
+                     "group maximum; dev-600 x 4 in 50 min (issue 14)"),
     ("session23.md", "2026-12-24 (session 23): far obstacles left out, >= 800 candidates per cycle, a warm goal grid "
                      "(issue 14); dev-600 under constant velocity"),
     ("session22.md", "2026-12-24 (session 22): the group maximum of the risk stage, a faster refinement (issue 14)"),

@@ -230,9 +230,10 @@ class MPRBFNModel:
         Notes
         -----
         Runs on :attr:`threads` torch threads (default 1, chosen at :func:`load_model`), whatever
-        the process's torch setting, which is restored afterwards. 2000 queries take about 13 ms
-        on one core of the Intel Xeon and 18-19 ms on one core of the AMD EPYC (BENCHMARKS.md,
-        session 21).
+        the process's torch setting, which is restored afterwards. The matrix products run on
+        oneDNN (:mod:`riskplan.primitives.gemm`; ``RISKPLAN_GEMM=addmm`` selects MKL). 2000
+        queries take 7.4-7.7 ms on one core of the AMD EPYC with AVX-512 (13.1-13.8 ms with MKL's
+        products and the row-wise baseline of before; BENCHMARKS.md, session 24).
         """
         import torch
 
