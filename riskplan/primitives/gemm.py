@@ -1,10 +1,11 @@
 """The float32 matrix products of MP-RBFN inference, on oneDNN where torch has it.
 
-torch runs a dense float32 ``addmm`` on the CPU through MKL. MKL picks its code path by CPU
-vendor: on the AMD EPYC machines of this project (AVX-512, Zen) it ran the network's dominant
-product, (2000, 2048) x (2048, 64), at a fifth of the speed that oneDNN, the other CPU library in
-the same torch build, gets from the same core (BENCHMARKS.md, session 24). oneDNN chooses its
-kernels by instruction set, not by vendor.
+torch runs a dense float32 ``addmm`` on the CPU through MKL, whose code paths are chosen with the
+CPU vendor in mind (its fastest kernels target Intel CPUs). On this project's AMD EPYC machine F
+(Zen 5, AVX-512) it ran the network's dominant product, (2000, 2048) x (2048, 64), at a third (quiet
+core) to a fifth (busy machine) of the rate that oneDNN, the other CPU library in the same torch
+build, got from the same core (BENCHMARKS.md, session 24). oneDNN picks its kernels by instruction
+set.
 
 :func:`linear` is ``x @ w_t.T + bias`` on oneDNN's inner-product primitive
 (``torch.ops.mkldnn._linear_pointwise``, the operator torch's own compiler emits for CPU linear

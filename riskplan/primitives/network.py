@@ -264,7 +264,7 @@ class FusedMPRBFN:
         pass, 2.6x the four torch passes it replaced) and the output products (for 2000 queries
         the whole (B, K) array is 16 MB). The products run on
         :func:`riskplan.primitives.gemm.linear` (oneDNN where torch has it: on the AMD machines here
-        five times MKL's float32 rate).
+        2.5-5 times MKL's float32 rate).
         """
         qn = np.ascontiguousarray(qe.detach().numpy(), dtype=np.float32)
         phi_all = np.empty((min(len(qn), INFERENCE_BLOCK), self.A.shape[1]), dtype=np.float32)
