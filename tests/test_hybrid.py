@@ -614,9 +614,10 @@ def test_the_last_plan_is_a_candidate_when_no_primitive_is_left(tmp_path, model,
 
 
 def test_per_step_risk_of_the_group_maximum_equals_every_pair(model):
-    """trajectory_step_risk (the group maximum over the obstacles of each candidate step, used by the
-    discounted ranking) equals the per-step values of trajectory_risk, which evaluates every pair,
-    on primitives of the shipped network among wide, close Gaussian predictions."""
+    """trajectory_step_risk (the group maximum over the obstacles of each candidate step) and
+    trajectory_discounted_risk (the discounted ranking's one weighted group maximum) equal the
+    per-step values of trajectory_risk, which evaluates every pair, on primitives of the shipped
+    network among wide, close Gaussian predictions."""
     from riskplan.planning.risk_eval import trajectory_risk, trajectory_step_risk
     from riskplan.types import Predictions
 

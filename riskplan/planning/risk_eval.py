@@ -191,15 +191,15 @@ def trajectory_discounted_risk(states: np.ndarray, pred: Predictions, ego_sigma:
     dt : step [s]; tau : discount time constant [s] (``HybridConfig.degraded_tau``)
     """
     c, n1 = states.shape[:2]
-    t = dt * np.arange(1, n1)
+    w = np.exp(-(dt * np.arange(1, n1)) / tau)  # (N,) the weights of steps 1..N
     if method != "exact" or pred.n_obstacles == 0 or c == 0 or min(n1, pred.n_steps) < 2:
         p_steps = trajectory_step_risk(states, pred, ego_sigma, params, method)
-        return (p_steps * np.exp(-t / tau)).max(axis=1) if p_steps.size else np.zeros(c)
+        return (p_steps * w).max(axis=1) if p_steps.size else np.zeros(c)
     from riskplan.risk import collision_probability_max
 
     k = min(n1, pred.n_steps)
     return collision_probability_max(*_trajectory_args(states, pred, ego_sigma, params), n_reduce=2,
-                                     validate=False, row_weights=np.exp(-t[: k - 1] / tau))
+                                     validate=False, row_weights=w[: k - 1])
 
 
 def trajectory_risk(states: np.ndarray, pred: Predictions, ego_sigma: float,

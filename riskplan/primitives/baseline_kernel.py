@@ -81,14 +81,57 @@ def _curve(u: float, chord: float, xf: float, yf: float, ax: float, ay: float,
     return x, y, _atan2(dy, dx), _atan(wheelbase * kappa)
 
 
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _query(qe: np.ndarray, b: int, bv: np.ndarray, bl: np.ndarray, t0: float, wheelbase: float):
+    """The per-query constants of query ``b``: ``(v0, gain, xf, yf, thf, chord, length, len_c,
+    zero, ax, ay)``, ``gain = delta0 - delta_first`` the correction that starts the steering angle
+    at ``delta0`` (float64 from the float32 query)."""
+    v0 = np.float64(qe[b, 0])
+    d0 = np.float64(qe[b, 1])
+    xf = np.float64(qe[b, 2])
+    yf = np.float64(qe[b, 3])
+    thf = np.float64(qe[b, 4])
+    chord = math.sqrt(xf * xf + yf * yf)
+    phi = math.atan2(yf, xf)
+    length = chord * (1.0 + (phi * phi + (thf - phi) ** 2) / 12.0)
+    zero = length <= 1e-9
+    len_c = max(length, 1e-9)
+    ax = chord * math.cos(thf)
+    ay = chord * math.sin(thf)
+    u_first = min(max((v0 * bv[0, 0] + length * bl[0, 0]) / len_c, 0.0), 1.0)
+    u_first = t0 if zero else u_first
+    delta_first = _curve(u_first, chord, xf, yf, ax, ay, wheelbase)[3]
+    return v0, d0 - delta_first, xf, yf, thf, chord, length, len_c, zero, ax, ay
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _step(tk: float, bv0: float, bl0: float, bv1: float, bl1: float, first: bool, last: bool, v0: float,
+          gain: float, xf: float, yf: float, thf: float, chord: float, length: float, len_c: float, zero: bool,
+          ax: float, ay: float, wheelbase: float, delta_max: float, v_max: float):
+    """``(x, y, v, delta, theta)`` of one query (the constants of :func:`_query`) at one step
+    (normalised time ``tk``, profile basis values ``bv0, bl0, bv1, bl1``)."""
+    s = v0 * bv0 + length * bl0
+    v = v0 * bv1 + length * bl1
+    v = min(max(v, 0.0), v_max)
+    u = min(max(s / len_c, 0.0), 1.0)
+    u = tk if zero else u
+    x, y, th, delta = _curve(u, chord, xf, yf, ax, ay, wheelbase)
+    th = th + _TWO_PI * np.rint((thf * u - th) * _INV_TWO_PI)
+    th = 0.0 if first else th
+    th = thf if last else th
+    delta = delta + gain * (1.0 - tk)
+    delta = min(max(delta, -delta_max), delta_max)
+    return x, y, v, delta, th
+
+
 @nb.njit(cache=True, error_model="numpy")
 def add_baseline_into(qe: np.ndarray, bv: np.ndarray, bl: np.ndarray, t: np.ndarray, wheelbase: float,
                       delta_max: float, v_max: float, out: np.ndarray) -> None:
     """Add the Hermite baseline of start-frame queries to ``out`` (in place), vectorised.
 
-    The same formulas in the same order as :func:`add_baseline_rows` (bit-for-bit the same
-    result), with the loops turned round: the per-query constants first, then for each step
-    ``k`` one loop over the queries, which the compiler vectorises (the step loop of 31
+    The same formulas (:func:`_query`, :func:`_step`) as :func:`add_baseline_rows`, so bit for bit
+    the same result, with the loops turned round: the per-query constants first, then for each
+    step ``k`` one loop over the queries, which the compiler vectorises (the step loop of 31
     iterations left most points to the scalar remainder of the vectorised loop), into a
     (5, N + 1, B) float64 buffer that is added to ``out`` at the end.
 
@@ -102,44 +145,22 @@ def add_baseline_into(qe: np.ndarray, bv: np.ndarray, bl: np.ndarray, t: np.ndar
     """
     n_b = qe.shape[0]
     n1 = t.shape[0]
-    v0a = np.empty(n_b)
-    gain = np.empty(n_b)       # d0 - delta_first
-    xfa = np.empty(n_b)
-    yfa = np.empty(n_b)
-    thfa = np.empty(n_b)
-    chorda = np.empty(n_b)
-    lengtha = np.empty(n_b)
-    lenca = np.empty(n_b)
+    const = np.empty((10, n_b))  # v0, gain, xf, yf, thf, chord, length, len_c, ax, ay
     zeroa = np.empty(n_b, dtype=np.bool_)
-    axa = np.empty(n_b)
-    aya = np.empty(n_b)
+    t0 = np.float64(t[0])
     for b in range(n_b):
-        v0 = np.float64(qe[b, 0])
-        d0 = np.float64(qe[b, 1])
-        xf = np.float64(qe[b, 2])
-        yf = np.float64(qe[b, 3])
-        thf = np.float64(qe[b, 4])
-        chord = math.sqrt(xf * xf + yf * yf)
-        phi = math.atan2(yf, xf)
-        length = chord * (1.0 + (phi * phi + (thf - phi) ** 2) / 12.0)
-        zero = length <= 1e-9
-        len_c = max(length, 1e-9)
-        ax = chord * math.cos(thf)
-        ay = chord * math.sin(thf)
-        u_first = min(max((v0 * bv[0, 0] + length * bl[0, 0]) / len_c, 0.0), 1.0)
-        u_first = np.float64(t[0]) if zero else u_first
-        delta_first = _curve(u_first, chord, xf, yf, ax, ay, wheelbase)[3]
-        v0a[b] = v0
-        gain[b] = d0 - delta_first
-        xfa[b] = xf
-        yfa[b] = yf
-        thfa[b] = thf
-        chorda[b] = chord
-        lengtha[b] = length
-        lenca[b] = len_c
+        v0, gain, xf, yf, thf, chord, length, len_c, zero, ax, ay = _query(qe, b, bv, bl, t0, wheelbase)
+        const[0, b] = v0
+        const[1, b] = gain
+        const[2, b] = xf
+        const[3, b] = yf
+        const[4, b] = thf
+        const[5, b] = chord
+        const[6, b] = length
+        const[7, b] = len_c
+        const[8, b] = ax
+        const[9, b] = ay
         zeroa[b] = zero
-        axa[b] = ax
-        aya[b] = ay
     acc = np.empty((5, n1, n_b))
     for k in range(n1):
         tk = np.float64(t[k])
@@ -150,20 +171,10 @@ def add_baseline_into(qe: np.ndarray, bv: np.ndarray, bl: np.ndarray, t: np.ndar
         first = k == 0
         last = k == n1 - 1
         for b in range(n_b):
-            v0 = v0a[b]
-            length = lengtha[b]
-            thf = thfa[b]
-            s = v0 * bv0 + length * bl0
-            v = v0 * bv1 + length * bl1
-            v = min(max(v, 0.0), v_max)
-            u = min(max(s / lenca[b], 0.0), 1.0)
-            u = tk if zeroa[b] else u
-            x, y, th, delta = _curve(u, chorda[b], xfa[b], yfa[b], axa[b], aya[b], wheelbase)
-            th = th + _TWO_PI * np.rint((thf * u - th) * _INV_TWO_PI)
-            th = 0.0 if first else th
-            th = thf if last else th
-            delta = delta + gain[b] * (1.0 - tk)
-            delta = min(max(delta, -delta_max), delta_max)
+            x, y, v, delta, th = _step(tk, bv0, bl0, bv1, bl1, first, last, const[0, b], const[1, b],
+                                       const[2, b], const[3, b], const[4, b], const[5, b], const[6, b],
+                                       const[7, b], zeroa[b], const[8, b], const[9, b], wheelbase,
+                                       delta_max, v_max)
             acc[0, k, b] = x
             acc[1, k, b] = y
             acc[2, k, b] = v
@@ -181,46 +192,18 @@ def add_baseline_rows(qe: np.ndarray, bv: np.ndarray, bl: np.ndarray, t: np.ndar
     """Add the Hermite baseline of start-frame queries to ``out`` (in place), query by query (the
     reference form of :func:`add_baseline_into`, kept for the tests).
 
-    Parameters
-    ----------
-    qe : (B, 5) float32 [v0, delta0, xf, yf, thetaf] in the start frame [m/s, rad, m, m, rad]
-    bv, bl : (2, N + 1) float32 minimum-jerk profile basis (position and speed rows)
-    t : (N + 1,) float32 normalised time of the steps (torch.linspace(0, 1, N + 1))
-    wheelbase, delta_max, v_max : [m, rad, m/s]
-    out : (B, 5, N + 1) float32 state-major [x, y, v, delta, theta]; the baseline is added
+    Parameters: as :func:`add_baseline_into`.
     """
     n_b = qe.shape[0]
     n1 = t.shape[0]
+    t0 = np.float64(t[0])
     for b in range(n_b):
-        v0 = np.float64(qe[b, 0])
-        d0 = np.float64(qe[b, 1])
-        xf = np.float64(qe[b, 2])
-        yf = np.float64(qe[b, 3])
-        thf = np.float64(qe[b, 4])
-        chord = math.sqrt(xf * xf + yf * yf)
-        phi = math.atan2(yf, xf)
-        length = chord * (1.0 + (phi * phi + (thf - phi) ** 2) / 12.0)
-        zero = length <= 1e-9
-        len_c = max(length, 1e-9)
-        ax = chord * math.cos(thf)
-        ay = chord * math.sin(thf)
-        # the steering angle of the first step (the correction that starts it at delta0)
-        u_first = min(max((v0 * bv[0, 0] + length * bl[0, 0]) / len_c, 0.0), 1.0)
-        u_first = np.float64(t[0]) if zero else u_first
-        delta_first = _curve(u_first, chord, xf, yf, ax, ay, wheelbase)[3]
+        v0, gain, xf, yf, thf, chord, length, len_c, zero, ax, ay = _query(qe, b, bv, bl, t0, wheelbase)
         for k in range(n1):
-            tk = np.float64(t[k])
-            s = v0 * bv[0, k] + length * bl[0, k]
-            v = v0 * bv[1, k] + length * bl[1, k]
-            v = min(max(v, 0.0), v_max)
-            u = min(max(s / len_c, 0.0), 1.0)
-            u = tk if zero else u
-            x, y, th, delta = _curve(u, chord, xf, yf, ax, ay, wheelbase)
-            th = th + _TWO_PI * np.rint((thf * u - th) * _INV_TWO_PI)
-            th = 0.0 if k == 0 else th
-            th = thf if k == n1 - 1 else th
-            delta = delta + (d0 - delta_first) * (1.0 - tk)
-            delta = min(max(delta, -delta_max), delta_max)
+            x, y, v, delta, th = _step(np.float64(t[k]), np.float64(bv[0, k]), np.float64(bl[0, k]),
+                                       np.float64(bv[1, k]), np.float64(bl[1, k]), k == 0, k == n1 - 1, v0,
+                                       gain, xf, yf, thf, chord, length, len_c, zero, ax, ay, wheelbase,
+                                       delta_max, v_max)
             out[b, 0, k] += x
             out[b, 1, k] += y
             out[b, 2, k] += v

@@ -227,8 +227,9 @@ class MPRBFN(nn.Module):
 class FusedMPRBFN:
     """Inference-only form of :class:`MPRBFN`: normalisation, Z, c and eps fused into one affine
     map ``r = qe A + a`` (so ``phi = exp(-r^2)``), the output scale folded into ``W`` (or ``V``)
-    and ``b`` whose columns are reordered state-major (5 blocks of N + 1) so that the baseline is added
-    block by block; float32, no autograd.
+    and ``b`` whose columns are reordered state-major (5 blocks of N + 1) so that the baseline is
+    added block by block; the output layer is kept transposed (``U_t``, ``W_t``); float32, no
+    autograd.
     """
 
     def __init__(self, net: MPRBFN) -> None:
@@ -237,14 +238,14 @@ class FusedMPRBFN:
             Zs = net.Z / net.in_std[None, :]                                   # (K, 5)
             self.A = (Zs.T * net.eps[None, :]).contiguous().float()           # (5, K)
             self.a = (net.eps * (-(net.in_mean @ Zs.T) - net.c)).contiguous().float()  # (K,)
-            self.U = net.U.contiguous().float() if net.cfg.rank else None
             W = (net.V if net.cfg.rank else net.W) * net.out_scale[None, :]
             k = W.shape[0]
-            self.W = W.view(k, n1, N_STATE).permute(0, 2, 1).reshape(k, -1).contiguous().float()
+            W = W.view(k, n1, N_STATE).permute(0, 2, 1).reshape(k, -1)
+            # the output layer stored transposed, (out, in): the layout of
+            # :func:`riskplan.primitives.gemm.linear`
+            self.U_t = net.U.T.contiguous().float() if net.cfg.rank else None     # (r, K)
+            self.W_t = W.T.contiguous().float()                                    # (155, r or K)
             self.b = (net.b * net.out_scale).view(n1, N_STATE).T.reshape(-1).contiguous().float()
-            # transposed copies, (out, in), the layout of :func:`riskplan.primitives.gemm.linear`
-            self._U_t = self.U.T.contiguous() if self.U is not None else None
-            self._W_t = self.W.T.contiguous()
             self.bv, self.bl = net.bv.float(), net.bl.float()
         self._A_np = np.ascontiguousarray(self.A.numpy())  # the same memory, for the compiled pass
         self._a_np = np.ascontiguousarray(self.a.numpy())
@@ -273,9 +274,9 @@ class FusedMPRBFN:
             phi = phi_all[:len(q)]
             activations_into(q, self._A_np, self._a_np, phi)  # phi = exp(-min(r^2, 80)), r = q A + a
             r = torch.from_numpy(phi)
-            if self._U_t is not None:
-                r = linear(r, self._U_t)
-            out[a:a + INFERENCE_BLOCK] = linear(r, self._W_t, self.b)
+            if self.U_t is not None:
+                r = linear(r, self.U_t)
+            out[a:a + INFERENCE_BLOCK] = linear(r, self.W_t, self.b)
         return out
 
     def add_baseline(self, qe: torch.Tensor, out: torch.Tensor) -> torch.Tensor:

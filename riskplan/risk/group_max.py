@@ -131,33 +131,25 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
             if nd > 1:
                 ie, io = advance(idx, outer, e_outer, o_outer, ie, io)
         best = 0.0
-        if n > 0 and not weighted:
-            order = np.argsort(zs[:n])          # decreasing bound
+        if n > 0:
+            if weighted:
+                for t in range(n):              # zs now holds the weighted bounds w Q(z)
+                    zs[t] = ws[t] * 0.5 * math.erfc(zs[t] * _INV_SQRT2)
+                order = np.argsort(-zs[:n])     # decreasing (weighted) bound
+            else:
+                order = np.argsort(zs[:n])      # increasing z: decreasing bound
             for t in range(n):
                 j = order[t]
-                if 0.5 * math.erfc(zs[j] * _INV_SQRT2) <= best:
-                    break                       # this pair and every later one: P <= bound <= best
+                bound = zs[j] if weighted else 0.5 * math.erfc(zs[j] * _INV_SQRT2)
+                if bound <= best:
+                    break                       # this pair and every later one: w P <= w Q(z) <= best
                 a = ies[j]
                 b = ios[j]
                 mux, muy, s11, s12, s22, eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
                 p = pair_value(a, b, METHOD_EXACT, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy,
                                fast, d2_cut)
-                n_eval += 1
-                if p > best:
-                    best = p
-        elif n > 0:
-            for t in range(n):                  # zs now holds the weighted bounds w Q(z)
-                zs[t] = ws[t] * 0.5 * math.erfc(zs[t] * _INV_SQRT2)
-            order = np.argsort(-zs[:n])         # decreasing weighted bound
-            for t in range(n):
-                j = order[t]
-                if zs[j] <= best:
-                    break                       # this pair and every later one: w P <= w Q(z) <= best
-                a = ies[j]
-                b = ios[j]
-                mux, muy, s11, s12, s22, eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
-                p = ws[j] * pair_value(a, b, METHOD_EXACT, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy,
-                                       cx, cy, fast, d2_cut)
+                if weighted:
+                    p *= ws[j]
                 n_eval += 1
                 if p > best:
                     best = p
