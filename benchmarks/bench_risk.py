@@ -25,9 +25,12 @@ import numpy as np  # noqa: E402
 
 from riskplan.risk import (  # noqa: E402
     collision_probability,
+    collision_probability_polygon,
     gauss_legendre_probability,
     mahalanobis_probability,
+    rectangle_polygon,
 )
+from riskplan.risk.kernel import METHOD_EXACT  # noqa: E402
 
 EGO_SIZE = np.array([4.508, 1.61])  # BMW 320i (commonroad vehicle id 2)
 OBS_SIZE = np.array([4.5, 1.9])
@@ -161,6 +164,13 @@ def numpy_closed_form(exy, ehd, ecov, esize, oxy, ohd, ocov, osize):
     return np.clip(p, 0.0, 1.0)
 
 
+def pair_by_pair(exy, ehd, ecov, esize, oxy, ohd, ocov, osize):
+    """The exact kernel evaluating each pair's Owen's T terms where it meets them (``METHOD_EXACT``);
+    the default batches them across pairs (:mod:`riskplan.risk.batched`)."""
+    return collision_probability_polygon(exy, ehd, ecov, rectangle_polygon(esize), oxy, ohd, ocov,
+                                         rectangle_polygon(osize), validate=False, _method=METHOD_EXACT)
+
+
 def timed(fn, repeats: int, clock=time.thread_time):
     fn()  # warm-up (numba compile / cache load)
     wall, cpu = [], []
@@ -283,6 +293,8 @@ def main() -> None:
         ref=exw)
     row("exact, precise rules", "wide, sigma 0.5-1.5 m each",
         lambda: collision_probability(*wsc, validate=False, prune_tol=1e-15), ref=exw)
+    row("exact, pair by pair (METHOD_EXACT)", "wide, sigma 0.5-1.5 m each",
+        lambda: pair_by_pair(*wsc), ref=exw, note="default budget, Owen's T at each edge")
     row("numpy + scipy.special.owens_t", "wide, sigma 0.5-1.5 m each", lambda: numpy_closed_form(*wsc), ref=exw,
         reps=max(3, r // 2), note="plain closed form (baseline)")
     wide_k = "exact (default budget) / wide, sigma 0.5-1.5 m each"

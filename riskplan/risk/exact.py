@@ -8,7 +8,7 @@ import numpy as np
 
 from .footprint import rectangle_polygon
 from .group_max import group_max_kernel
-from .kernel import METHOD_EXACT, pair_kernel, pair_kernel_threads
+from .kernel import METHOD_BATCHED, pair_kernel, pair_kernel_threads
 from .owens_t import D2_CUT
 from .prepare import pair_layout, prune_sigmas, side_table
 from .validate import as_array, check_size
@@ -66,7 +66,7 @@ def collision_probability_polygon(
     ego_xy: np.ndarray, ego_heading: np.ndarray, ego_cov: np.ndarray, ego_polygon: np.ndarray,
     obs_xy: np.ndarray, obs_heading: np.ndarray, obs_cov: np.ndarray, obs_polygon: np.ndarray,
     *, validate: bool = True, prune: bool = True, prune_tol: float = DEFAULT_PRUNE_TOL,
-    threads: int = 1, _method: int = METHOD_EXACT,
+    threads: int = 1, _method: int = METHOD_BATCHED,
 ) -> np.ndarray:
     """Probability that two convex footprints with Gaussian reference positions overlap.
 
@@ -153,7 +153,7 @@ def collision_probability(
     """
     ego, obs = _rectangle_tables(ego_xy, ego_heading, ego_cov, ego_size, obs_xy, obs_heading, obs_cov, obs_size,
                                  validate)
-    return _run(METHOD_EXACT, ego, obs, prune, prune_tol, threads)
+    return _run(METHOD_BATCHED, ego, obs, prune, prune_tol, threads)
 
 
 def collision_probability_max(

@@ -15,12 +15,16 @@ import math
 import numba as nb
 import numpy as np
 
-from .minkowski import merge_into
+from .batched import BLOCK, CAP, defer_polygon_mass, flush_all, new_state
+from .minkowski import merge_rows
 from .polymass import polygon_mass
 from .quadrature import gl_polygon_mass
 
 METHOD_EXACT = 0
 METHOD_GL21 = 1
+#: The exact closed form with the Owen's T quadratures of many pairs evaluated together
+#: (:mod:`.batched`); the same values as METHOD_EXACT to rounding, the default.
+METHOD_BATCHED = 2
 
 #: Relative diagonal jitter added to S (plus an absolute floor in m^2), so that singular S work.
 JITTER_REL = 1e-14
@@ -71,12 +75,12 @@ def advance(idx: np.ndarray, shape: np.ndarray, e_strides: np.ndarray, o_strides
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
-def pair_value(ie: int, io: int, method: int, mux: float, muy: float, s11: float, s12: float, s22: float,
-               eps: float, evx: np.ndarray, evy: np.ndarray, ovx: np.ndarray, ovy: np.ndarray, cx: np.ndarray,
-               cy: np.ndarray, fast: bool, d2_cut: float) -> float:
-    """Probability of one pair: Minkowski sum of ego row ``ie`` and obstacle row ``io``, whitened by
-    the Cholesky factor of the (jittered) relative covariance, and its polygon mass. ``cx, cy`` are
-    scratch arrays of ``K_e + K_o`` entries."""
+def whitened_region(ie: int, io: int, mux: float, muy: float, s11: float, s12: float, s22: float, eps: float,
+                    evx: np.ndarray, evy: np.ndarray, ovx: np.ndarray, ovy: np.ndarray, cx: np.ndarray,
+                    cy: np.ndarray) -> int:
+    """Minkowski sum of ego row ``ie`` and obstacle row ``io`` whitened by the Cholesky factor of
+    the (jittered) relative covariance, written into ``cx, cy`` (``K_e + K_o`` entries); returns
+    the vertex count."""
     l11 = math.sqrt(s11)
     l21 = s12 / l11
     dd = s22 - l21 * l21
@@ -85,17 +89,27 @@ def pair_value(ie: int, io: int, method: int, mux: float, muy: float, s11: float
     l22 = math.sqrt(dd)
     i11 = 1.0 / l11
     i22 = 1.0 / l22
-    n = merge_into(evx[ie], evy[ie], ovx[io], ovy[io], cx, cy)
+    n = merge_rows(evx, evy, ie, ovx, ovy, io, cx, cy)
     for v in range(n):
         z0 = (cx[v] - mux) * i11
         cy[v] = (cy[v] - muy - l21 * z0) * i22
         cx[v] = z0
-    if method == METHOD_EXACT:
-        return polygon_mass(cx, cy, n, fast, d2_cut)
-    return gl_polygon_mass(cx, cy, n)
+    return n
 
 
-@nb.njit(cache=True, fastmath=False)
+@nb.njit(cache=True, fastmath=False, inline="always")
+def pair_value(ie: int, io: int, method: int, mux: float, muy: float, s11: float, s12: float, s22: float,
+               eps: float, evx: np.ndarray, evy: np.ndarray, ovx: np.ndarray, ovy: np.ndarray, cx: np.ndarray,
+               cy: np.ndarray, fast: bool, d2_cut: float) -> float:
+    """Probability of one pair (:func:`whitened_region`, then its polygon mass; METHOD_EXACT or
+    METHOD_GL21). ``cx, cy`` are scratch arrays of ``K_e + K_o`` entries."""
+    n = whitened_region(ie, io, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy)
+    if method == METHOD_GL21:
+        return gl_polygon_mass(cx, cy, n)
+    return polygon_mass(cx, cy, n, fast, d2_cut)
+
+
+@nb.njit(cache=True, fastmath=False, error_model="numpy")
 def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.ndarray,
                 o_strides: np.ndarray, exy: np.ndarray, ecov: np.ndarray, evx: np.ndarray, evy: np.ndarray,
                 erad: np.ndarray, oxy: np.ndarray, ocov: np.ndarray, ovx: np.ndarray, ovy: np.ndarray,
@@ -108,8 +122,14 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
     idx = np.zeros(max(nd, 1), dtype=np.int64)
     ke = evx.shape[1]
     ko = ovx.shape[1]
-    cx = np.empty(ke + ko)
-    cy = np.empty(ke + ko)
+    cx = np.empty(ke + ko + 1)
+    cy = np.empty(ke + ko + 1)
+    batched = method == METHOD_BATCHED
+    jobs, pair, count, scratch = new_state(CAP if batched else 1)
+    ll_e = np.empty(ke + ko)
+    hs_e = np.empty(ke + ko)
+    ta_e = np.empty(ke + ko)
+    tb_e = np.empty(ke + ko)
     # multi-index and table rows of the first pair
     ie = 0
     io = 0
@@ -137,9 +157,15 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
             mux, muy, s11, s12, s22, eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
             if prune and radius_prunes(mux, muy, s11, s12, s22, erad[a] + orad[b], x2):
                 out[t] = 0.0
+            elif batched:
+                nv = whitened_region(a, b, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy)
+                defer_polygon_mass(cx, cy, nv, fast, d2_cut, t, ll_e, hs_e, ta_e, tb_e, jobs, pair, count, scratch,
+                                   out)
             else:
                 out[t] = pair_value(a, b, method, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy,
                                     fast, d2_cut)
+            if batched and (t + 1) % BLOCK == 0:
+                flush_all(jobs, pair, count, scratch, out)
             a += es_last
             b += os_last
         k += cnt
@@ -150,6 +176,14 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
             idx[nd - 1] = 0
         if nd > 1:
             ie, io = advance(idx, outer, e_outer, o_outer, ie, io)
+    if batched:
+        flush_all(jobs, pair, count, scratch, out)
+        for t in range(k0, k1):
+            p = out[t]
+            if p <= 0.0:
+                out[t] = 0.0           # also turns -0.0 into 0.0
+            elif p > 1.0:
+                out[t] = 1.0
 
 
 @nb.njit(cache=True, fastmath=False)
@@ -176,7 +210,9 @@ def pair_kernel_threads(n_chunks: int, method: int, shape: np.ndarray, e_strides
     """:func:`pair_kernel` on numba threads: the flat batch in ``n_chunks`` contiguous chunks."""
     total = out.shape[0]
     for c in nb.prange(n_chunks):
-        k0 = total * c // n_chunks
-        k1 = total * (c + 1) // n_chunks
+        # chunk bounds on multiples of BLOCK: the batched method's blocks, hence its bits, do not
+        # depend on the chunking
+        k0 = total * c // n_chunks // BLOCK * BLOCK
+        k1 = total if c == n_chunks - 1 else total * (c + 1) // n_chunks // BLOCK * BLOCK
         _pair_range(k0, k1, method, shape, e_strides, o_strides, exy, ecov, evx, evy, erad,
                     oxy, ocov, ovx, ovy, orad, prune, x2, fast, d2_cut, out)

@@ -20,15 +20,16 @@ import numpy as np
 __all__ = ["minkowski_collision_region"]
 
 
-@nb.njit(cache=True, fastmath=False)
-def _lowest(px: np.ndarray, py: np.ndarray, k: int, sign: float) -> int:
-    """Index of the lowest-then-leftmost vertex of ``sign * (px, py)``."""
+@nb.njit(cache=True, fastmath=False, inline="always")
+def _lowest(px: np.ndarray, py: np.ndarray, r: int, sign: float) -> int:
+    """Index of the lowest-then-leftmost vertex of ``sign * (px[r], py[r])`` (the first, if several)."""
+    k = px.shape[1]
     best = 0
-    by = sign * py[0]
-    bx = sign * px[0]
+    by = sign * py[r, 0]
+    bx = sign * px[r, 0]
     for i in range(1, k):
-        y = sign * py[i]
-        x = sign * px[i]
+        y = sign * py[r, i]
+        x = sign * px[r, i]
         if y < by or (y == by and x < bx):
             best = i
             by = y
@@ -36,19 +37,21 @@ def _lowest(px: np.ndarray, py: np.ndarray, k: int, sign: float) -> int:
     return best
 
 
-@nb.njit(cache=True, fastmath=False)
-def merge_into(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
+@nb.njit(cache=True, fastmath=False, inline="always")
+def merge_rows(ax: np.ndarray, ay: np.ndarray, ra: int, bx: np.ndarray, by: np.ndarray, rb: int,
                cx: np.ndarray, cy: np.ndarray) -> int:
     """Write the vertices of ``A (+) (-B)`` (CCW) into ``cx, cy``; return their number.
 
-    ``A`` (``ax, ay``, K_a vertices) and ``B`` (``bx, by``, K_b vertices) are convex and CCW;
-    ``cx, cy`` need room for ``K_a + K_b`` vertices. Duplicate vertices (from zero-length or
-    parallel edges) may appear in the output; they give zero-length edges.
+    ``A`` is row ``ra`` of the vertex tables ``ax, ay`` (``(n_a, K_a)``), ``B`` row ``rb`` of
+    ``bx, by``; both convex and CCW. ``cx, cy`` need room for ``K_a + K_b`` vertices. Duplicate
+    vertices (from zero-length or parallel edges) may appear in the output; they give zero-length
+    edges. The rows are read in place (no array views: in the kernels' pair loops a view per pair
+    cost more than the merge itself).
     """
-    ka = ax.shape[0]
-    kb = bx.shape[0]
-    ia = _lowest(ax, ay, ka, 1.0)
-    ib = _lowest(bx, by, kb, -1.0)  # lowest vertex of -B
+    ka = ax.shape[1]
+    kb = bx.shape[1]
+    ia = _lowest(ax, ay, ra, 1.0)
+    ib = _lowest(bx, by, rb, -1.0)  # lowest vertex of -B
     i = 0
     j = 0
     n = 0
@@ -64,20 +67,20 @@ def merge_into(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
         pb = ib + j
         if pb >= kb:
             pb -= kb
-        cx[n] = ax[pa] - bx[pb]
-        cy[n] = ay[pa] - by[pb]
+        cx[n] = ax[ra, pa] - bx[rb, pb]
+        cy[n] = ay[ra, pa] - by[rb, pb]
         n += 1
         if i < ka:
             qa = pa + 1 if pa + 1 < ka else 0
-            eax = ax[qa] - ax[pa]
-            eay = ay[qa] - ay[pa]
+            eax = ax[ra, qa] - ax[ra, pa]
+            eay = ay[ra, qa] - ay[ra, pa]
             if eax == 0.0 and eay == 0.0:
                 i += 1
                 continue
         if j < kb:
             qb = pb + 1 if pb + 1 < kb else 0
-            ebx = bx[pb] - bx[qb]  # edge of -B
-            eby = by[pb] - by[qb]
+            ebx = bx[rb, pb] - bx[rb, qb]  # edge of -B
+            eby = by[rb, pb] - by[rb, qb]
             if ebx == 0.0 and eby == 0.0:
                 j += 1
                 continue
@@ -95,6 +98,14 @@ def merge_into(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
                 i += 1
                 j += 1
     return n
+
+
+@nb.njit(cache=True, fastmath=False)
+def merge_into(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
+               cx: np.ndarray, cy: np.ndarray) -> int:
+    """:func:`merge_rows` of two single polygons ``ax, ay`` (K_a vertices) and ``bx, by`` (K_b)."""
+    return merge_rows(ax.reshape((1, ax.shape[0])), ay.reshape((1, ay.shape[0])), 0,
+                      bx.reshape((1, bx.shape[0])), by.reshape((1, by.shape[0])), 0, cx, cy)
 
 
 def minkowski_collision_region(ego_vertices: np.ndarray, obs_vertices: np.ndarray) -> np.ndarray:

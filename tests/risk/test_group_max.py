@@ -13,8 +13,14 @@ import numpy as np
 import pytest
 from scipy.special import ndtr
 
-from riskplan.risk import collision_probability, collision_probability_max, rectangle_polygon
+from riskplan.risk import (
+    collision_probability,
+    collision_probability_max,
+    collision_probability_polygon,
+    rectangle_polygon,
+)
 from riskplan.risk.group_max import _bound_z
+from riskplan.risk.kernel import METHOD_EXACT
 
 EGO = np.array([4.508, 1.61])
 OBS = np.array([4.8, 2.0])
@@ -52,10 +58,16 @@ def test_group_max_equals_max_of_all_pairs(seed):
     got, n_eval = collision_probability_max(*args, n_reduce=2, return_evaluated=True)
     assert got.shape == ref.shape
     assert np.abs(got - ref).max() <= 1e-12
-    # where the maximum is above the error budget the value is the same pair's, bit for bit
+    # where the maximum is above the error budget the value is the same pair's, bit for bit, as
+    # the pair-by-pair evaluation (the default kernel batches the quadratures: equal to rounding)
+    exy, eth, ecov, es, oxy, oth, ocov, os_ = args
+    scalar = collision_probability_polygon(exy, eth, ecov, rectangle_polygon(es), oxy, oth, ocov,
+                                           rectangle_polygon(os_), _method=METHOD_EXACT)
+    assert np.abs(scalar - full).max() <= 1e-14
+    ref_scalar = scalar.reshape(scalar.shape[0], -1).max(1)
     big = ref > 1e-10
     assert big.any()
-    np.testing.assert_array_equal(got[big], ref[big])
+    np.testing.assert_array_equal(got[big], ref_scalar[big])
     # it evaluates fewer pairs than the pair kernel's pruning leaves
     assert 0 < n_eval < int((full > 0).sum())
 

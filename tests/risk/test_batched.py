@@ -1,0 +1,132 @@
+"""The batched kernel (the default) against the pair-by-pair evaluation and the precise rules.
+
+Oracles: the pair-by-pair kernel (``METHOD_EXACT``, itself held to quadrature and Monte Carlo in
+the other risk tests) with the same rules, and the precise Owen's T rules without pruning (error
+~1e-15). The batched kernel defers every Owen's T quadrature to bins of equal node count; the
+node counts, cuts and tails are the same, so the values agree to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from riskplan.risk import collision_probability, collision_probability_polygon, rectangle_polygon
+from riskplan.risk.batched import BINS_FAST, BINS_PRECISE, BLOCK, CAP, MAX_NODES
+from riskplan.risk.kernel import METHOD_BATCHED, METHOD_EXACT
+from riskplan.risk.owens_t import _H_SPLIT, H_CUT, _n_nodes
+
+EGO = np.array([4.508, 1.61])
+OBS = np.array([4.5, 1.9])
+
+
+def _cov(rng, n, lo, hi, hd):
+    s1 = np.exp(rng.uniform(np.log(lo), np.log(hi), n))
+    s2 = s1 * rng.uniform(0.4, 1.0, n)
+    c, s = np.cos(hd), np.sin(hd)
+    out = np.empty((n, 2, 2))
+    out[:, 0, 0] = (s1 * c) ** 2 + (s2 * s) ** 2
+    out[:, 1, 1] = (s1 * s) ** 2 + (s2 * c) ** 2
+    out[:, 0, 1] = out[:, 1, 0] = (s1**2 - s2**2) * c * s
+    return out
+
+
+def _scene(seed, n, lo, hi, dmax):
+    """Flat pairs: both vehicles uncertain (sigma in [lo, hi] m), centres 0..dmax m apart."""
+    rng = np.random.default_rng(seed)
+    ehd = rng.uniform(-np.pi, np.pi, n)
+    ohd = rng.uniform(-np.pi, np.pi, n)
+    ang = rng.uniform(-np.pi, np.pi, n)
+    d = rng.uniform(0.0, dmax, n)
+    oxy = d[:, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+    return (np.zeros((n, 2)), ehd, _cov(rng, n, lo, hi, ehd), EGO, oxy, ohd, _cov(rng, n, lo, hi, ohd), OBS)
+
+
+def _pair_by_pair(sc, **kw):
+    exy, eh, ec, es, oxy, oh, oc, os_ = sc
+    return collision_probability_polygon(exy, eh, ec, rectangle_polygon(es), oxy, oh, oc, rectangle_polygon(os_),
+                                         _method=METHOD_EXACT, **kw)
+
+
+SCENES = {
+    "wide": (0.5, 1.5, 10.0),        # every pair close, as under a learned predictor
+    "narrow": (0.02, 0.2, 8.0),      # long whitened edges: the a > 1 identities, tails
+    "mixed": (0.05, 3.0, 40.0),      # near and far, pruned and cut edges
+}
+
+
+@pytest.mark.parametrize("name", sorted(SCENES))
+@pytest.mark.parametrize("tol", [1e-12, 1e-15])
+def test_batched_equals_pair_by_pair(name, tol):
+    # more than one block, with bins that fill up (CAP jobs) inside a block
+    sc = _scene(sorted(SCENES).index(name), 3 * BLOCK + 17, *SCENES[name])
+    got = collision_probability(*sc, validate=False, prune_tol=tol)
+    ref = _pair_by_pair(sc, validate=False, prune_tol=tol)
+    # each side's Owen's T terms are within the rules' error (1e-14 fast, ~1e-16 precise) and the
+    # node counts of an edge's two ends may differ (the pair form takes the larger)
+    assert np.abs(got - ref).max() <= (1e-13 if tol >= 1e-13 else 1e-14)
+    assert ((got >= 0) & (got <= 1)).all()
+    assert (ref > 1e-3).any()
+
+
+def test_batched_keeps_the_error_budget_against_the_precise_rules():
+    sc = _scene(7, 2000, 0.3, 2.0, 15.0)
+    ref = _pair_by_pair(sc, prune=False, prune_tol=1e-15)
+    for tol in (1e-12, 1e-9):
+        got = collision_probability(*sc, prune_tol=tol)
+        assert np.abs(got - ref).max() <= tol
+
+
+def test_full_bins_are_evaluated_inside_a_block():
+    """A block of the wide scene (about 11 jobs per pair over some 13 bins) fills its fullest bins
+    beyond CAP jobs, so they are evaluated early, inside the block."""
+    assert BLOCK * 8 > 2 * CAP          # 8 edges per pair, a job or two per edge
+    sc = _scene(3, BLOCK, 0.5, 1.5, 6.0)
+    got = collision_probability(*sc, validate=False)
+    ref = _pair_by_pair(sc, validate=False)
+    assert np.abs(got - ref).max() <= 1e-13
+
+
+def test_batched_broadcast_batch_and_threads():
+    """The planner's layout (candidates x steps x obstacles), one thread and two: same bits."""
+    rng = np.random.default_rng(5)
+    c, t, m = 40, 20, 4
+    exy = rng.uniform(-8, 8, (c, t, 1, 2))
+    eh = rng.uniform(-np.pi, np.pi, (c, t, 1))
+    ecov = 0.2 * np.eye(2)
+    oxy = rng.uniform(-8, 8, (1, t, m, 2))
+    oh = rng.uniform(-np.pi, np.pi, (1, t, m))
+    ocov = _cov(rng, t * m, 0.3, 1.5, oh.ravel()).reshape(1, t, m, 2, 2)
+    one = collision_probability(exy, eh, ecov, EGO, oxy, oh, ocov, OBS)
+    two = collision_probability(exy, eh, ecov, EGO, oxy, oh, ocov, OBS, threads=2)
+    np.testing.assert_array_equal(one, two)
+    ref = collision_probability_polygon(exy, eh, ecov, rectangle_polygon(EGO), oxy, oh, ocov,
+                                        rectangle_polygon(OBS), _method=METHOD_EXACT)
+    assert np.abs(one - ref).max() <= 1e-13
+
+
+def test_bin_tables_give_the_scalar_node_counts():
+    """Bin of (p, a) = node count of _n_nodes (and the form by p < 2), off the cells' edges."""
+    rng = np.random.default_rng(0)
+    p = rng.uniform(0.0, H_CUT, 20000)
+    a = rng.uniform(0.0, 1.0, 20000)
+    a[:50] = 1.0
+    for fast, table in ((True, BINS_FAST), (False, BINS_PRECISE)):
+        for pi, ai in zip(p, a, strict=True):
+            if min(abs(4 * pi - round(4 * pi)), abs(8 * ai - round(8 * ai))) < 1e-9 and ai < 1.0:
+                continue
+            b = table[8 * int(4.0 * pi) + min(int(8.0 * ai), 7)]
+            n = int(_n_nodes(pi, ai, fast))
+            if pi < _H_SPLIT:
+                assert b == n
+            else:
+                assert b == MAX_NODES + 1 + n
+
+
+def test_default_method_is_batched():
+    import inspect
+
+    assert inspect.signature(collision_probability_polygon).parameters["_method"].default == METHOD_BATCHED
+    assert math.isfinite(float(collision_probability([0, 0], 0.0, np.eye(2), EGO, [3, 0], 0.0, np.eye(2), OBS)))
