@@ -45,10 +45,10 @@ from .vexp import vexp
 __all__ = ["BLOCK", "N_BINS", "new_state", "defer_polygon_mass", "flush_all"]
 
 #: Pairs per block: the bins are emptied at every multiple of BLOCK of the flat pair index.
-#: BLOCK and CAP are compile-time constants of the cached kernels in :mod:`.kernel`, whose cache
-#: does not see a change here: clear ``riskplan/risk/__pycache__`` after changing them.
-#: (On the planning batch of bench_risk.py, 128 pairs per block were 10 % slower than the
-#: pair-by-pair kernel, 512 and 1024 faster: few pairs per block leave the bins nearly empty.)
+#: BLOCK and CAP are compile-time constants of the cached kernels in :mod:`.kernel` (a change here
+#: recompiles them: :mod:`.cache_guard`). On the planning batch of bench_risk.py 128 pairs per
+#: block were 10 % slower than the pair-by-pair kernel, 512 and 1024 faster: with few pairs per
+#: block the bins stay nearly empty.
 BLOCK = 512
 #: Bins: split form with n nodes at index n, direct form at MAX_NODES + 1 + n.
 MAX_NODES = 16
