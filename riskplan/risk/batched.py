@@ -16,9 +16,11 @@ a vector register. Here the same decomposition of every edge term
 
 Node counts, edge cuts and tails are those of the scalar kernel, so the error budget is unchanged;
 the results agree with it to rounding (tests/risk/test_batched.py). The bins are emptied at the
-end of every block of :data:`BLOCK` pairs (and when one is full), and blocks are aligned to the
-flat pair index, so a pair's value does not depend on where a thread's chunk begins: the threaded
-loop gives the same bits as one thread. The jobs' loops are compiled without fast-math (no
+end of every block of :data:`BLOCK` pairs (and when one is full). Each job's value goes to a slot
+of its pair, and a pair's slots are added in the order the pair queued them
+(:func:`finish_block`), so a pair's value depends on its own jobs only: not on which other pairs
+share its bins, nor on where a thread's chunk begins (the threaded loop gives the same bits as one
+thread, and leaving far obstacles out of a batch changes no value). The jobs' loops are compiled without fast-math (no
 contraction), so a job gives the same value in any vector lane, and with numpy's error model:
 numba's default checks every division for a zero divisor, and that branch alone keeps the loop
 scalar (the divisors here are ``1 + x^2 >= 1``).
@@ -42,7 +44,7 @@ from .owens_t import _GL_W, _GL_X1, _H_SPLIT, H_CUT, _n_nodes
 from .polymass import polygon_mass
 from .vexp import vexp
 
-__all__ = ["BLOCK", "N_BINS", "new_state", "defer_polygon_mass", "flush_all"]
+__all__ = ["BLOCK", "N_BINS", "new_state", "defer_polygon_mass", "finish_block"]
 
 #: Pairs per block: the bins are emptied at every multiple of BLOCK of the flat pair index.
 #: BLOCK and CAP are compile-time constants of the cached kernels in :mod:`.kernel` (a change here
@@ -87,8 +89,8 @@ def new_state(cap: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 @nb.njit(cache=True, fastmath=False, error_model="numpy")
 def _eval_bin(b: int, jobs: np.ndarray, pair: np.ndarray, count: np.ndarray, scratch: np.ndarray,
-              out: np.ndarray) -> None:
-    """Evaluate bin ``b`` (all its jobs, node by node) and add each job's value to ``out[pair]``."""
+              vals: np.ndarray) -> None:
+    """Evaluate bin ``b`` (all its jobs, node by node), each job's value into its slot ``vals[pair]``."""
     m = count[b]
     if m == 0:
         return
@@ -113,7 +115,7 @@ def _eval_bin(b: int, jobs: np.ndarray, pair: np.ndarray, count: np.ndarray, scr
                 s0[j] += r
                 s1[j] += r * vexp(-lam[j] * xx)
         for j in range(m):
-            out[pair[b, j]] += jobs[b, 5, j] + jobs[b, 4, j] * s0[j] + jobs[b, 3, j] * s1[j]
+            vals[pair[b, j]] = jobs[b, 5, j] + jobs[b, 4, j] * s0[j] + jobs[b, 3, j] * s1[j]
     else:
         for i in range(n):
             s = _GL_X1[n, i]
@@ -123,17 +125,37 @@ def _eval_bin(b: int, jobs: np.ndarray, pair: np.ndarray, count: np.ndarray, scr
                 xx = x * x
                 s1[j] += w / (1.0 + xx) * vexp(-lam[j] * xx)
         for j in range(m):
-            out[pair[b, j]] += jobs[b, 3, j] * s1[j]
+            vals[pair[b, j]] = jobs[b, 3, j] * s1[j]
     count[b] = 0
 
 
 @nb.njit(cache=True, fastmath=False)
 def flush_all(jobs: np.ndarray, pair: np.ndarray, count: np.ndarray, scratch: np.ndarray,
-              out: np.ndarray) -> None:
-    """Evaluate every bin (in bin order) and empty it."""
+              vals: np.ndarray) -> None:
+    """Evaluate every bin and empty it."""
     for b in range(N_BINS):
         if count[b]:
-            _eval_bin(b, jobs, pair, count, scratch, out)
+            _eval_bin(b, jobs, pair, count, scratch, vals)
+
+
+@nb.njit(cache=True, fastmath=False)
+def finish_block(t0: int, t1: int, n_slots: int, njob: np.ndarray, vals: np.ndarray, jobs: np.ndarray,
+                 pair: np.ndarray, count: np.ndarray, scratch: np.ndarray, out: np.ndarray) -> None:
+    """Evaluate every queued job and add the values of pairs ``t0 <= t < t1`` (one block) to
+    ``out[t]``, each pair's in the order it queued them (``njob[t % BLOCK]`` slots from
+    ``(t % BLOCK) * n_slots``): a pair's value depends on its own jobs only, not on which other
+    pairs share its bins."""
+    flush_all(jobs, pair, count, scratch, vals)
+    for t in range(t0, t1):
+        loc = t % BLOCK
+        m = njob[loc]
+        if m:
+            v = out[t]
+            base = loc * n_slots
+            for q in range(m):
+                v += vals[base + q]
+            out[t] = v
+            njob[loc] = 0
 
 
 _NO_JOB = (math.inf, 0.0, 0.0, 0.0, 0.0)
@@ -204,13 +226,15 @@ def _defer_edge(h: float, ta: float, tb: float, c: float, d2_cut: float):
 
 
 @nb.njit(cache=True, fastmath=False, error_model="numpy")
-def defer_polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int, fast: bool, d2_cut: float, k: int,
+def defer_polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int, fast: bool, d2_cut: float, k: int, base: int,
                        ll_e: np.ndarray, hs_e: np.ndarray, ta_e: np.ndarray, tb_e: np.ndarray, jobs: np.ndarray,
-                       pair: np.ndarray, count: np.ndarray, scratch: np.ndarray, out: np.ndarray) -> None:
+                       pair: np.ndarray, count: np.ndarray, scratch: np.ndarray, vals: np.ndarray,
+                       out: np.ndarray) -> int:
     """:func:`riskplan.risk.polymass.polygon_mass` of ``(zx[:n], zy[:n])`` into ``out[k]``, its
-    Owen's T quadratures queued: ``out[k]`` holds the final value only after the bins are flushed
-    (and the result clipped to [0, 1]). ``zx, zy`` need room for ``n + 1`` entries; ``ll_e, hs_e,
-    ta_e, tb_e``: scratch of ``n`` entries.
+    Owen's T quadratures queued with the slots ``vals[base:base + m]``; returns ``m``. ``out[k]``
+    holds the final value only after :func:`finish_block` (and the result clipped to [0, 1]).
+    ``zx, zy`` need room for ``n + 1`` entries; ``ll_e, hs_e, ta_e, tb_e``: scratch of ``n``
+    entries.
 
     A polygon without edges (0) and one with the origin exactly on an edge line (the explicit
     triangle fan) are evaluated at once by :func:`polygon_mass`.
@@ -243,8 +267,8 @@ def defer_polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int, fast: bool, d2_cu
                 min_hs = hs_e[i]
     if m == 0 or min_hs == 0.0:
         out[k] = polygon_mass(zx, zy, n, fast, d2_cut)
-        return
-    out[k] = 0.0                             # a full bin may be evaluated into it meanwhile
+        return 0
+    nj = 0
     acc = 1.0 if min_hs > 0.0 else 0.0       # the winding number; P = w - sum sgn(h_s) D
     cap = jobs.shape[2]
     for i in range(2 * n):
@@ -267,7 +291,7 @@ def defer_polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int, fast: bool, d2_cu
         split = b <= MAX_NODES
         j = count[b]
         if j == cap:
-            _eval_bin(b, jobs, pair, count, scratch, out)
+            _eval_bin(b, jobs, pair, count, scratch, vals)
             j = 0
         ln = hi - lo
         c = cf * _INV_TWO_PI
@@ -280,6 +304,8 @@ def defer_polygon_mass(zx: np.ndarray, zy: np.ndarray, n: int, fast: bool, d2_cu
             # of s0 entire), atan(hi) - atan(lo) = atan(len / (1 + lo hi)) for lo, hi >= 0
             jobs[b, 4, j] = -c * ln
             jobs[b, 5, j] = c * math.atan(ln / (1.0 + lo * hi))
-        pair[b, j] = k
+        pair[b, j] = base + nj
+        nj += 1
         count[b] = j + 1
-    out[k] += acc
+    out[k] = acc
+    return nj

@@ -15,7 +15,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .batched import BLOCK, CAP, defer_polygon_mass, flush_all, new_state
+from .batched import BLOCK, CAP, defer_polygon_mass, finish_block, new_state
 from .minkowski import merge_rows
 from .polymass import polygon_mass
 from .quadrature import gl_polygon_mass
@@ -126,6 +126,9 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
     cy = np.empty(ke + ko + 1)
     batched = method == METHOD_BATCHED
     jobs, pair, count, scratch = new_state(CAP if batched else 1)
+    n_slots = 2 * (ke + ko)                       # at most two jobs per edge
+    vals = np.empty(BLOCK * n_slots if batched else 1)
+    njob = np.zeros(BLOCK if batched else 1, dtype=np.int64)
     ll_e = np.empty(ke + ko)
     hs_e = np.empty(ke + ko)
     ta_e = np.empty(ke + ko)
@@ -159,13 +162,14 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
                 out[t] = 0.0
             elif batched:
                 nv = whitened_region(a, b, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy)
-                defer_polygon_mass(cx, cy, nv, fast, d2_cut, t, ll_e, hs_e, ta_e, tb_e, jobs, pair, count, scratch,
-                                   out)
+                loc = t % BLOCK
+                njob[loc] = defer_polygon_mass(cx, cy, nv, fast, d2_cut, t, loc * n_slots, ll_e, hs_e, ta_e, tb_e,
+                                               jobs, pair, count, scratch, vals, out)
             else:
                 out[t] = pair_value(a, b, method, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy,
                                     fast, d2_cut)
             if batched and (t + 1) % BLOCK == 0:
-                flush_all(jobs, pair, count, scratch, out)
+                finish_block(max(k0, t + 1 - BLOCK), t + 1, n_slots, njob, vals, jobs, pair, count, scratch, out)
             a += es_last
             b += os_last
         k += cnt
@@ -177,7 +181,9 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
         if nd > 1:
             ie, io = advance(idx, outer, e_outer, o_outer, ie, io)
     if batched:
-        flush_all(jobs, pair, count, scratch, out)
+        tb = max(k0, k1 // BLOCK * BLOCK)         # the last, partial block
+        if tb < k1:
+            finish_block(tb, k1, n_slots, njob, vals, jobs, pair, count, scratch, out)
         for t in range(k0, k1):
             p = out[t]
             if p <= 0.0:
@@ -210,8 +216,7 @@ def pair_kernel_threads(n_chunks: int, method: int, shape: np.ndarray, e_strides
     """:func:`pair_kernel` on numba threads: the flat batch in ``n_chunks`` contiguous chunks."""
     total = out.shape[0]
     for c in nb.prange(n_chunks):
-        # chunk bounds on multiples of BLOCK: the batched method's blocks, hence its bits, do not
-        # depend on the chunking
+        # chunk bounds on multiples of BLOCK, the batched method's blocks
         k0 = total * c // n_chunks // BLOCK * BLOCK
         k1 = total if c == n_chunks - 1 else total * (c + 1) // n_chunks // BLOCK * BLOCK
         _pair_range(k0, k1, method, shape, e_strides, o_strides, exy, ecov, evx, evy, erad,

@@ -130,3 +130,13 @@ def test_default_method_is_batched():
 
     assert inspect.signature(collision_probability_polygon).parameters["_method"].default == METHOD_BATCHED
     assert math.isfinite(float(collision_probability([0, 0], 0.0, np.eye(2), EGO, [3, 0], 0.0, np.eye(2), OBS)))
+
+
+def test_a_pairs_value_depends_on_its_own_jobs_only():
+    """The same pairs in another batch (a subset, reversed, so other bins and blocks): same bits."""
+    sc = _scene(11, 2 * BLOCK + 5, 0.3, 1.5, 8.0)
+    full = collision_probability(*sc, validate=False)
+    idx = np.arange(len(full))[::-3]
+    sub = tuple(a[idx] if isinstance(a, np.ndarray) and a.ndim and len(a) == len(full) else a for a in sc)
+    np.testing.assert_array_equal(collision_probability(*sub, validate=False), full[idx])
+    assert (full[idx] > 1e-3).any()
