@@ -75,9 +75,11 @@ def collision_probability_polygon(
     ``mu = obs_xy - ego_xy``, ``S = ego_cov + obs_cov``, the result is ``P(r in C)`` for the
     collision region ``C = R(ego_heading) E (+) (-R(obs_heading) O)`` (see
     :mod:`riskplan.risk.minkowski`), evaluated in closed form with Owen's T function
-    (:mod:`riskplan.risk.polymass`). Absolute error at most ``prune_tol`` (default 1e-12) for
-    pruned pairs and a small fraction of it for evaluated ones (measured <= 1e-13; ~1e-15 with
-    ``prune_tol < 1e-13``, which selects the precise Owen's T rules).
+    (:mod:`riskplan.risk.polymass`; the Owen's T quadratures of the whole batch are evaluated
+    together, vectorised across pairs, :mod:`riskplan.risk.batched`). Absolute error at most
+    ``prune_tol`` (default 1e-12) for pruned pairs and a small fraction of it for evaluated ones
+    (measured <= 1e-13; ~1e-15 with ``prune_tol < 1e-13``, which selects the precise Owen's T
+    rules).
 
     Parameters
     ----------
