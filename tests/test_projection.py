@@ -261,3 +261,32 @@ def test_fused_cost_terms_equal_the_numpy_form_on_dev_maps():
         ref = _numpy_cost_terms(st, 0.1, road, p, w, BMW_320I)
         for k in ref:
             np.testing.assert_allclose(got[k], ref[k], rtol=1e-12, atol=1e-9, err_msg=k)
+
+
+def test_the_planner_builds_the_frame_structures_at_reset():
+    """HybridPlanner.reset builds the coarse grid and the safe cells that road_frame would build at
+    its first call (they were 30-50 ms of the first cycle's cost stage); the frame is unchanged."""
+    from riskplan.planning.hybrid import HybridPlanner
+    from riskplan.scenario import load_scenario
+    from riskplan.scenario.projection import road_frame
+
+    sc = load_scenario(str(ROOT / "DEU_IV21-3_1_T-1.xml"))
+    g = sc.road.grid_index()
+    assert g._coarse is None and not g._safe
+    planner = HybridPlanner()
+    planner.reset(sc)
+    margin = planner.config.cost.road_margin
+    coarse, safe = g._coarse, g._safe[float(margin)][2]
+    assert coarse is not None
+    rng = np.random.default_rng(0)
+    n = 500
+    i = rng.integers(0, len(sc.road.s), n)
+    states = np.column_stack([sc.road.xy[i] + rng.normal(0, 2.0, (n, 2)), rng.uniform(0, 15, n), np.zeros(n),
+                              sc.road.theta[i] + rng.normal(0, 0.2, n)])
+    corners = np.array([(3.8, 0.8), (3.8, -0.8), (-0.9, 0.8), (-0.9, -0.8)])
+    a = road_frame(sc.road, states, corners, margin)
+    assert g._coarse is coarse and g._safe[float(margin)][2] is safe      # nothing rebuilt
+    fresh = load_scenario(str(ROOT / "DEU_IV21-3_1_T-1.xml")).road        # built lazily instead
+    b = road_frame(fresh, states, corners, margin)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])

@@ -423,6 +423,16 @@ def _frame_kernel(states: np.ndarray, cos_th: np.ndarray, sin_th: np.ndarray, co
     return brute
 
 
+def prepare_road_frame(road, margin: float) -> None:
+    """Build what :func:`road_frame` builds at its first call on ``road`` with this ``margin``:
+    the grid index, its coarse grid and the safe cells (tens of ms, once per road), so that a
+    planner's first cycle does not pay for them. Nothing for a road model without a grid index."""
+    if hasattr(road, "grid_index") and len(road.s) > 1:
+        g = road.grid_index()
+        g.coarse()
+        g.safe_cells(road, float(margin))
+
+
 def road_frame(road, states: np.ndarray, corners: np.ndarray, margin: float,
                stacked: bool = False) -> dict[str, np.ndarray] | np.ndarray:
     """Path coordinates, reference profiles and road excess of states, in one compiled pass.
