@@ -10,6 +10,8 @@ None of these use Owen's T, the whitening or the Minkowski merge of ``riskplan.r
   break points at every vertex and around the mean.
 * :func:`box_mass_diag` -- product of 1-D normal CDF differences for an axis-aligned box and a
   diagonal covariance (closed form with scipy.special.ndtr / erfc).
+
+Also the random scenes several tests share: :func:`vehicle_cov` and :func:`flat_pairs`.
 """
 
 from __future__ import annotations
@@ -90,3 +92,28 @@ def box_mass_diag(lo: np.ndarray, hi: np.ndarray, mean: np.ndarray, var: np.ndar
     for i in range(2):
         out *= _phi_diff((lo[i] - mean[i]) / sd[i], (hi[i] - mean[i]) / sd[i])
     return out
+
+
+def vehicle_cov(rng: np.random.Generator, n: int, lo: float, hi: float, heading: np.ndarray) -> np.ndarray:
+    """(n, 2, 2) position covariances [m^2]: sigma log-uniform in [lo, hi] m along the heading,
+    0.4-1 times that across it."""
+    s1 = np.exp(rng.uniform(np.log(lo), np.log(hi), n))
+    s2 = s1 * rng.uniform(0.4, 1.0, n)
+    c, s = np.cos(heading), np.sin(heading)
+    out = np.empty((n, 2, 2))
+    out[:, 0, 0] = (s1 * c) ** 2 + (s2 * s) ** 2
+    out[:, 1, 1] = (s1 * s) ** 2 + (s2 * c) ** 2
+    out[:, 0, 1] = out[:, 1, 0] = (s1**2 - s2**2) * c * s
+    return out
+
+
+def flat_pairs(n: int, seed: int, lo: float = 0.5, hi: float = 1.5, dmax: float = 10.0,
+               ego_size=(4.508, 1.61), obs_size=(4.5, 1.9)) -> tuple:
+    """``collision_probability`` arguments of ``n`` flat pairs: both vehicles uncertain
+    (:func:`vehicle_cov`), random headings, centres 0..dmax m apart in a random direction."""
+    rng = np.random.default_rng(seed)
+    ehd, ohd, ang = rng.uniform(-np.pi, np.pi, (3, n))
+    d = rng.uniform(0.0, dmax, n)
+    oxy = d[:, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+    return (np.zeros((n, 2)), ehd, vehicle_cov(rng, n, lo, hi, ehd), np.array(ego_size), oxy, ohd,
+            vehicle_cov(rng, n, lo, hi, ohd), np.array(obs_size))

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from risk_oracles import flat_pairs, vehicle_cov
 
 from riskplan.risk import collision_probability, collision_probability_polygon, rectangle_polygon
 from riskplan.risk.batched import BINS_FAST, BINS_PRECISE, BLOCK, CAP, MAX_NODES
@@ -22,26 +23,9 @@ EGO = np.array([4.508, 1.61])
 OBS = np.array([4.5, 1.9])
 
 
-def _cov(rng, n, lo, hi, hd):
-    s1 = np.exp(rng.uniform(np.log(lo), np.log(hi), n))
-    s2 = s1 * rng.uniform(0.4, 1.0, n)
-    c, s = np.cos(hd), np.sin(hd)
-    out = np.empty((n, 2, 2))
-    out[:, 0, 0] = (s1 * c) ** 2 + (s2 * s) ** 2
-    out[:, 1, 1] = (s1 * s) ** 2 + (s2 * c) ** 2
-    out[:, 0, 1] = out[:, 1, 0] = (s1**2 - s2**2) * c * s
-    return out
-
-
 def _scene(seed, n, lo, hi, dmax):
     """Flat pairs: both vehicles uncertain (sigma in [lo, hi] m), centres 0..dmax m apart."""
-    rng = np.random.default_rng(seed)
-    ehd = rng.uniform(-np.pi, np.pi, n)
-    ohd = rng.uniform(-np.pi, np.pi, n)
-    ang = rng.uniform(-np.pi, np.pi, n)
-    d = rng.uniform(0.0, dmax, n)
-    oxy = d[:, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
-    return (np.zeros((n, 2)), ehd, _cov(rng, n, lo, hi, ehd), EGO, oxy, ohd, _cov(rng, n, lo, hi, ohd), OBS)
+    return flat_pairs(n, seed, lo, hi, dmax, EGO, OBS)
 
 
 def _pair_by_pair(sc, **kw):
@@ -98,7 +82,7 @@ def test_batched_broadcast_batch_and_threads():
     ecov = 0.2 * np.eye(2)
     oxy = rng.uniform(-8, 8, (1, t, m, 2))
     oh = rng.uniform(-np.pi, np.pi, (1, t, m))
-    ocov = _cov(rng, t * m, 0.3, 1.5, oh.ravel()).reshape(1, t, m, 2, 2)
+    ocov = vehicle_cov(rng, t * m, 0.3, 1.5, oh.ravel()).reshape(1, t, m, 2, 2)
     one = collision_probability(exy, eh, ecov, EGO, oxy, oh, ocov, OBS)
     two = collision_probability(exy, eh, ecov, EGO, oxy, oh, ocov, OBS, threads=2)
     np.testing.assert_array_equal(one, two)

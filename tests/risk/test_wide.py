@@ -3,27 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+from risk_oracles import flat_pairs
 
 from riskplan.risk import collision_probability
 
 
 def _wide(n: int = 3000, seed: int = 5):
-    rng = np.random.default_rng(seed)
-
-    def cov(hd):
-        s1 = np.exp(rng.uniform(np.log(0.5), np.log(1.5), n))
-        s2 = s1 * rng.uniform(0.4, 1.0, n)
-        c, s = np.cos(hd), np.sin(hd)
-        out = np.empty((n, 2, 2))
-        out[:, 0, 0] = (s1 * c) ** 2 + (s2 * s) ** 2
-        out[:, 1, 1] = (s1 * s) ** 2 + (s2 * c) ** 2
-        out[:, 0, 1] = out[:, 1, 0] = (s1**2 - s2**2) * c * s
-        return out
-
-    ehd, ohd, ang = rng.uniform(-np.pi, np.pi, (3, n))
-    d = rng.uniform(0.0, 10.0, n)
-    oxy = d[:, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
-    return (np.zeros((n, 2)), ehd, cov(ehd), np.array([4.508, 1.61]), oxy, ohd, cov(ohd), np.array([4.5, 1.9]))
+    return flat_pairs(n, seed)
 
 
 def test_default_budget_on_wide_uncertainty_matches_precise_rules():
