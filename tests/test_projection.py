@@ -264,15 +264,16 @@ def test_fused_cost_terms_equal_the_numpy_form_on_dev_maps():
 
 
 def test_the_planner_builds_the_frame_structures_at_reset():
-    """HybridPlanner.reset builds the coarse grid and the safe cells that road_frame would build at
-    its first call (they were 30-50 ms of the first cycle's cost stage); the frame is unchanged."""
+    """The loader builds the coarse grid and HybridPlanner.reset the safe cells, which road_frame
+    would build at its first call (they were 30-50 ms of the first cycle's cost stage); the frame
+    is unchanged."""
     from riskplan.planning.hybrid import HybridPlanner
     from riskplan.scenario import load_scenario
     from riskplan.scenario.projection import road_frame
 
     sc = load_scenario(str(ROOT / "DEU_IV21-3_1_T-1.xml"))
     g = sc.road.grid_index()
-    assert g._coarse is None and not g._safe
+    assert g._coarse is not None and not g._safe
     planner = HybridPlanner()
     planner.reset(sc)
     margin = planner.config.cost.road_margin

@@ -6,8 +6,15 @@ import numpy as np
 
 from riskplan.planning.config import CostWeights
 from riskplan.planning.cost_kernel import TERMS, terms_kernel
-from riskplan.scenario.projection import road_frame
+from riskplan.scenario.projection import prepare_road_frame, road_frame
 from riskplan.vehicle.params import BMW_320I, VehicleParams
+
+
+def prepare_cost_terms(road, weights: CostWeights = CostWeights()) -> None:
+    """Build what :func:`cost_terms` builds at its first call on ``road`` (the projection's grids
+    and safe cells, :func:`riskplan.scenario.projection.prepare_road_frame`): a planner calls it
+    when it is given the scenario, so that its first cycle does not pay 30-50 ms for them."""
+    prepare_road_frame(road, weights.road_margin)
 
 
 def cost_terms(states: np.ndarray, dt: float, road, p_coll: np.ndarray, weights: CostWeights = CostWeights(),

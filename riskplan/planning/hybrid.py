@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from riskplan.planning.config import HybridConfig, SamplingConfig
-from riskplan.planning.cost import cost_terms, road_excess
+from riskplan.planning.cost import cost_terms, prepare_cost_terms, road_excess
 from riskplan.planning.fallback import risk_checked_fallback
 from riskplan.planning.refine import RefineConfig, build_refiner, controls_from_states
 from riskplan.planning.registry import register
@@ -36,7 +36,6 @@ from riskplan.planning.risk_eval import (
 from riskplan.planning.sampling import footprint_on_road, sample_goals
 from riskplan.planning.timing import GoalTiming, timed_road
 from riskplan.planning.tracking import track_states
-from riskplan.scenario.projection import prepare_road_frame
 from riskplan.types import Observation, PlanResult, Trajectory
 from riskplan.vehicle.limits import check_limits
 from riskplan.vehicle.model import rk4_step, rollout
@@ -89,9 +88,7 @@ class HybridPlanner:
 
     def reset(self, scenario) -> None:
         self._road = scenario.road
-        # the cost stage's projection structures, built here rather than in the first cycle
-        # (they were 30-50 ms of its cost stage: session 25)
-        prepare_road_frame(self._road, self.config.cost.road_margin)
+        prepare_cost_terms(self._road, self.config.cost)   # not in the first cycle's cost stage
         self._boundary = getattr(scenario, "boundary", None) if self.config.check_road_boundary else None
         self._timing = GoalTiming.from_scenario(scenario) if self.config.goal_timing else None
         self._last = None

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from riskplan.planning.acados_support import StageIO, quiet_c_stdout
-from riskplan.planning.cost import cost_terms
+from riskplan.planning.cost import cost_terms, prepare_cost_terms
 from riskplan.planning.fallback import braking_trajectory, risk_checked_fallback
 from riskplan.planning.refine import ELLIPSE_MAX, _combined_expr, _finish, apply_sqp_options, apply_vehicle_constraints
 from riskplan.planning.registry import register
@@ -138,6 +138,7 @@ class MpcOnlyPlanner:
         self._last = None  # (time step, states, controls) of the last plan, for the warm start
 
     def reset(self, scenario) -> None:
+        prepare_cost_terms(scenario.road)   # the weights of the cost_terms call below
         self._boundary = getattr(scenario, "boundary", None) if self.config.check_road_boundary else None
         self._last = None
 

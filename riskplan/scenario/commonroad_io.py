@@ -428,7 +428,7 @@ def load_scenario(source, params: VehicleParams = BMW_320I, config: RoadConfig =
     with _quiet_route_planner() as said:
         road = _road(cr_scenario, pp, goal, params, config, path)
     notes.extend(f"route planner: {m}" for m in dict.fromkeys(said) if m != "debug figure")
-    road.grid_index()  # the projection grid is built at load time, not in the first planning cycle
+    road.grid_index().coarse()  # the projection grids are built at load time, not in the first planning cycle
     obstacles = _obstacles(cr_scenario, max_steps + 64)
     b = params.rear_axle_to_center
     th = init_vals[4]
