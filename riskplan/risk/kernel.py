@@ -15,7 +15,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .batched import BLOCK, CAP, defer_polygon_mass, finish_block, new_state
+from .batched import BLOCK, CAP, NE, defer_block, new_edge_scratch, new_state
 from .minkowski import merge_rows
 from .polymass import polygon_mass
 from .quadrature import gl_polygon_mass
@@ -129,10 +129,11 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
     n_slots = 2 * (ke + ko)                       # at most two jobs per edge
     vals = np.empty(BLOCK * n_slots if batched else 1)
     njob = np.zeros(BLOCK if batched else 1, dtype=np.int64)
-    ll_e = np.empty(ke + ko)
-    hs_e = np.empty(ke + ko)
-    ta_e = np.empty(ke + ko)
-    tb_e = np.empty(ke + ko)
+    fe = new_edge_scratch()
+    # the block's whitened regions (NE + 1 entries per pair) and vertex counts (-1: pair done)
+    zbx = np.empty(BLOCK * (NE + 1) if batched else 1)
+    zby = np.empty(BLOCK * (NE + 1) if batched else 1)
+    nvb = np.empty(BLOCK if batched else 1, dtype=np.int64)
     # multi-index and table rows of the first pair
     ie = 0
     io = 0
@@ -158,18 +159,28 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
         b = io
         for t in range(k, k + cnt):
             mux, muy, s11, s12, s22, eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
+            loc = t % BLOCK
             if prune and radius_prunes(mux, muy, s11, s12, s22, erad[a] + orad[b], x2):
                 out[t] = 0.0
+                if batched:
+                    nvb[loc] = -1
             elif batched:
                 nv = whitened_region(a, b, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy)
-                loc = t % BLOCK
-                njob[loc] = defer_polygon_mass(cx, cy, nv, fast, d2_cut, t, loc * n_slots, ll_e, hs_e, ta_e, tb_e,
-                                               jobs, pair, count, scratch, vals, out)
+                if nv > NE:
+                    out[t] = polygon_mass(cx, cy, nv, fast, d2_cut)
+                    nvb[loc] = -1
+                else:
+                    zo = loc * (NE + 1)
+                    for v in range(nv):
+                        zbx[zo + v] = cx[v]
+                        zby[zo + v] = cy[v]
+                    nvb[loc] = nv
             else:
                 out[t] = pair_value(a, b, method, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy,
                                     fast, d2_cut)
             if batched and (t + 1) % BLOCK == 0:
-                finish_block(max(k0, t + 1 - BLOCK), t + 1, n_slots, njob, vals, jobs, pair, count, scratch, out)
+                defer_block(max(k0, t + 1 - BLOCK), t + 1, n_slots, zbx, zby, nvb, fast, d2_cut, fe, cx, cy, njob,
+                            vals, jobs, pair, count, scratch, out)
             a += es_last
             b += os_last
         k += cnt
@@ -183,7 +194,8 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
     if batched:
         tb = max(k0, k1 // BLOCK * BLOCK)         # the last, partial block
         if tb < k1:
-            finish_block(tb, k1, n_slots, njob, vals, jobs, pair, count, scratch, out)
+            defer_block(tb, k1, n_slots, zbx, zby, nvb, fast, d2_cut, fe, cx, cy, njob, vals, jobs, pair, count,
+                        scratch, out)
         for t in range(k0, k1):
             p = out[t]
             if p <= 0.0:

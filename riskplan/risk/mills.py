@@ -17,7 +17,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-__all__ = ["q_tail_e", "X_MAX"]
+__all__ = ["q_tail_e", "q_tail_pos", "X_MAX"]
 
 #: Beyond this, Q(x) < 4e-22 and is returned as 0 (same convention as owens_t.q_tail).
 X_MAX = 9.6
@@ -681,3 +681,22 @@ def q_tail_e(x: float, e: float) -> float:
     if x < 0.0:
         return 1.0 - r
     return r
+
+
+@nb.njit(cache=True, fastmath=False, inline="always")
+def q_tail_pos(x: float, e: float) -> float:
+    """:func:`q_tail_e` for ``x >= 0`` without a branch (the same bits), so that a loop over edges
+    calling it vectorises: the interval index is clamped to the table and the result replaced by
+    0 beyond ``X_MAX`` (and for NaN)."""
+    xc = x if x <= X_MAX else X_MAX
+    i = int(xc * _INV_W)
+    u = xc - (i + 0.5) * _W
+    r = _R_COEF[i, 7]
+    r = r * u + _R_COEF[i, 6]
+    r = r * u + _R_COEF[i, 5]
+    r = r * u + _R_COEF[i, 4]
+    r = r * u + _R_COEF[i, 3]
+    r = r * u + _R_COEF[i, 2]
+    r = r * u + _R_COEF[i, 1]
+    r = e * (r + _R_COEF[i, 0])
+    return r if x <= X_MAX else 0.0
