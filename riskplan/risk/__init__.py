@@ -30,6 +30,7 @@ from .footprint import rectangle_polygon
 from .minkowski import minkowski_collision_region
 from .montecarlo import monte_carlo_probability, polygons_overlap
 from .owens_t import owens_t
+from .prepare import release_workspace
 
 # numba loads and compiles lazily, at a kernel's first call: refreshing here comes before that
 _refresh_cache()
@@ -47,6 +48,7 @@ __all__ = [
     "monte_carlo_probability",
     "owens_t",
     "polygons_overlap",
+    "release_workspace",
     "rectangle_polygon",
     "trajectory_collision_probability",
 ]

@@ -107,42 +107,39 @@ def new_state(cap: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 @nb.njit(cache=True, fastmath=False, error_model="numpy")
 def _eval_bin(b: int, jobs: np.ndarray, pair: np.ndarray, count: np.ndarray, scratch: np.ndarray,
               vals: np.ndarray) -> None:
-    """Evaluate bin ``b`` (all its jobs, node by node), each job's value into its slot ``vals[pair]``."""
+    """Evaluate bin ``b`` (all its jobs, node by node), each job's value into its slot ``vals[pair]``.
+    The arrays are indexed in place, not through row views (a view costs two atomic reference
+    count operations)."""
     m = count[b]
     if m == 0:
         return
     split = b <= MAX_NODES
     n = b if split else b - MAX_NODES - 1
-    lo = jobs[b, 0]
-    ln = jobs[b, 1]
-    lam = jobs[b, 2]
-    s0 = scratch[0]
-    s1 = scratch[1]
     for j in range(m):
-        s0[j] = 0.0
-        s1[j] = 0.0
+        scratch[0, j] = 0.0
+        scratch[1, j] = 0.0
     if split:
         for i in range(n):
             s = _GL_X1[n, i]
             w = _GL_W[n, i]
             for j in range(m):
-                x = lo[j] + ln[j] * s
+                x = jobs[b, 0, j] + jobs[b, 1, j] * s
                 xx = x * x
                 r = w / (1.0 + xx)
-                s0[j] += r
-                s1[j] += r * vexp(-lam[j] * xx)
+                scratch[0, j] += r
+                scratch[1, j] += r * vexp(-jobs[b, 2, j] * xx)
         for j in range(m):
-            vals[pair[b, j]] = jobs[b, 5, j] + jobs[b, 4, j] * s0[j] + jobs[b, 3, j] * s1[j]
+            vals[pair[b, j]] = jobs[b, 5, j] + jobs[b, 4, j] * scratch[0, j] + jobs[b, 3, j] * scratch[1, j]
     else:
         for i in range(n):
             s = _GL_X1[n, i]
             w = _GL_W[n, i]
             for j in range(m):
-                x = lo[j] + ln[j] * s
+                x = jobs[b, 0, j] + jobs[b, 1, j] * s
                 xx = x * x
-                s1[j] += w / (1.0 + xx) * vexp(-lam[j] * xx)
+                scratch[1, j] += w / (1.0 + xx) * vexp(-jobs[b, 2, j] * xx)
         for j in range(m):
-            vals[pair[b, j]] = jobs[b, 3, j] * s1[j]
+            vals[pair[b, j]] = jobs[b, 3, j] * scratch[1, j]
     count[b] = 0
 
 

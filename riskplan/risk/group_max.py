@@ -39,9 +39,11 @@ _NEG_BIG = -1e300  # z of a pair whose bound is 1 (|mu| <= h_C(u))
 
 @nb.njit(cache=True, fastmath=False, inline="always")
 def _bound_z(mux: float, muy: float, s11: float, s12: float, s22: float, evx: np.ndarray, evy: np.ndarray,
-             ovx: np.ndarray, ovy: np.ndarray) -> float:
+             ra: int, ovx: np.ndarray, ovy: np.ndarray, rb: int) -> float:
     """``z`` of the bound ``P <= Q(z)`` of one pair (module docstring); ``evx, evy`` / ``ovx, ovy``
-    the (K,) rotated vertices of the ego / obstacle row."""
+    the tables of rotated vertices, ``ra`` / ``rb`` the pair's ego / obstacle row. The rows are
+    read in place: a row view per table and pair cost two atomic reference-count operations each.
+    """
     m2 = mux * mux + muy * muy
     if m2 == 0.0:
         return _NEG_BIG
@@ -49,13 +51,13 @@ def _bound_z(mux: float, muy: float, s11: float, s12: float, s22: float, evx: np
     ux = mux / d
     uy = muy / d
     he = -math.inf
-    for i in range(evx.shape[0]):
-        t = evx[i] * ux + evy[i] * uy
+    for i in range(evx.shape[1]):
+        t = evx[ra, i] * ux + evy[ra, i] * uy
         if t > he:
             he = t
     ho = -math.inf
-    for j in range(ovx.shape[0]):
-        t = -(ovx[j] * ux + ovy[j] * uy)
+    for j in range(ovx.shape[1]):
+        t = -(ovx[rb, j] * ux + ovy[rb, j] * uy)
         if t > ho:
             ho = t
     gap = d - he - ho
@@ -118,7 +120,7 @@ def group_max_kernel(n_group: int, shape: np.ndarray, e_strides: np.ndarray, o_s
                 mux, muy, s11, s12, s22, _eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
                 # the pair kernel's radius bound first (no support function, no division)
                 if not radius_prunes(mux, muy, s11, s12, s22, erad[a] + orad[b], x2):
-                    z = _bound_z(mux, muy, s11, s12, s22, evx[a], evy[a], ovx[b], ovy[b])
+                    z = _bound_z(mux, muy, s11, s12, s22, evx, evy, a, ovx, ovy, b)
                     if z < x_prune:
                         zs[n] = z
                         if weighted:

@@ -157,32 +157,59 @@ def _pair_range(k0: int, k1: int, method: int, shape: np.ndarray, e_strides: np.
         cnt = min(last - j0, k1 - k)
         a = ie
         b = io
-        for t in range(k, k + cnt):
-            mux, muy, s11, s12, s22, eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
-            loc = t % BLOCK
-            if prune and radius_prunes(mux, muy, s11, s12, s22, erad[a] + orad[b], x2):
-                out[t] = 0.0
-                if batched:
-                    nvb[loc] = -1
-            elif batched:
-                nv = whitened_region(a, b, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy)
-                if nv > NE:
-                    out[t] = polygon_mass(cx, cy, nv, fast, d2_cut)
-                    nvb[loc] = -1
+        if batched:
+            # the row in segments that end on block boundaries; a segment's loop makes no call
+            # (so that numba's reference counting of the inlined helpers' arrays is optimised
+            # away), the block's polygon masses are taken after it (defer_block)
+            t = k
+            while t < k + cnt:
+                t_end = min(k + cnt, (t // BLOCK + 1) * BLOCK)
+                n_big = 0
+                for u in range(t, t_end):
+                    mux, muy, s11, s12, s22, eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
+                    loc = u % BLOCK
+                    if prune and radius_prunes(mux, muy, s11, s12, s22, erad[a] + orad[b], x2):
+                        out[u] = 0.0
+                        nvb[loc] = -1
+                    else:
+                        nv = whitened_region(a, b, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy)
+                        zo = loc * (NE + 1)
+                        if nv > NE:
+                            nvb[loc] = -2            # too many vertices for the block: below
+                            zbx[zo] = a
+                            zby[zo] = b
+                            n_big += 1
+                        else:
+                            for v in range(nv):
+                                zbx[zo + v] = cx[v]
+                                zby[zo + v] = cy[v]
+                            nvb[loc] = nv
+                    a += es_last
+                    b += os_last
+                if n_big:
+                    for u in range(t, t_end):
+                        loc = u % BLOCK
+                        if nvb[loc] == -2:
+                            ra = int(zbx[loc * (NE + 1)])
+                            rb = int(zby[loc * (NE + 1)])
+                            mux, muy, s11, s12, s22, eps = relative_gaussian(ra, rb, exy, ecov, oxy, ocov)
+                            out[u] = pair_value(ra, rb, METHOD_EXACT, mux, muy, s11, s12, s22, eps, evx, evy, ovx,
+                                                ovy, cx, cy, fast, d2_cut)
+                            nvb[loc] = -1
+                if t_end % BLOCK == 0:
+                    defer_block(max(k0, t_end - BLOCK), t_end, n_slots, zbx, zby, nvb, fast, d2_cut, fe, cx, cy,
+                                njob, vals, jobs, pair, count, scratch, out)
+                t = t_end
+        else:
+            for t in range(k, k + cnt):
+                mux, muy, s11, s12, s22, eps = relative_gaussian(a, b, exy, ecov, oxy, ocov)
+                if prune and radius_prunes(mux, muy, s11, s12, s22, erad[a] + orad[b], x2):
+                    out[t] = 0.0
                 else:
-                    zo = loc * (NE + 1)
-                    for v in range(nv):
-                        zbx[zo + v] = cx[v]
-                        zby[zo + v] = cy[v]
-                    nvb[loc] = nv
-            else:
-                out[t] = pair_value(a, b, method, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy,
-                                    fast, d2_cut)
-            if batched and (t + 1) % BLOCK == 0:
-                defer_block(max(k0, t + 1 - BLOCK), t + 1, n_slots, zbx, zby, nvb, fast, d2_cut, fe, cx, cy, njob,
-                            vals, jobs, pair, count, scratch, out)
-            a += es_last
-            b += os_last
+                    out[t] = pair_value(a, b, method, mux, muy, s11, s12, s22, eps, evx, evy, ovx, ovy, cx, cy,
+                                        fast, d2_cut)
+                a += es_last
+                b += os_last
         k += cnt
         # back to the start of the row, then the next row
         ie -= j0 * es_last

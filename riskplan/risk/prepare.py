@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from statistics import NormalDist
 
 import numba as nb
 import numpy as np
 
-from riskplan.sincos import sincos
+from riskplan.sincos import sincos_into
 
 from . import validate as V
 
@@ -28,6 +29,46 @@ class SideTable:
     vx: np.ndarray
     vy: np.ndarray
     rad: np.ndarray
+
+
+_WORK = threading.local()
+
+
+def _buffer(key: str, shape: tuple[int, ...]) -> np.ndarray:
+    """A C-contiguous float64 array of ``shape`` from this thread's workspace (contents undefined).
+
+    The tables of a batch are rebuilt at every call and consumed within it. Fresh arrays of that
+    size come from ``mmap``, and the first touch of every page faults: on the wide batch of
+    ``bench_risk.py`` (60,000 pairs, 13 MB of tables) that was 15 % of the call. So each thread
+    keeps one buffer per table, grown when a batch needs more and reused after; the arrays handed
+    out stay valid until the same thread's next call (:func:`release_workspace` frees them).
+    """
+    n = 1
+    for d in shape:
+        n *= int(d)
+    pool = getattr(_WORK, "pool", None)
+    if pool is None:
+        pool = _WORK.pool = {}
+    buf = pool.get(key)
+    if buf is None or buf.size < n:
+        buf = np.empty(max(n, 1))
+        pool[key] = buf
+    return buf[:n].reshape(shape)
+
+
+def release_workspace() -> None:
+    """Free this thread's table buffers (they are otherwise kept for the next call)."""
+    _WORK.pool = {}
+
+
+def _into(key: str, a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``a`` broadcast to ``shape`` as a C-contiguous float64 array: ``a`` itself (reshaped) when it
+    already is one, else a copy in the workspace."""
+    if a.shape == shape and a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    out = _buffer(key, shape)
+    out[...] = a
+    return out
 
 
 @nb.njit(cache=True, fastmath=False)
@@ -70,32 +111,34 @@ def side_table(prefix: str, xy: object, heading: object, cov: object, polygon: o
     py = poly[..., 1]
     if poly.ndim == 2:
         # one footprint for all entries: rotate in a single compiled pass (no temporaries)
-        hd_flat = np.require(np.broadcast_to(hd_a, shape).reshape(n), np.float64, ["C", "W"])
-        vx = np.empty((n, k))
-        vy = np.empty((n, k))
+        hd_flat = _into(f"{prefix}.heading", hd_a, shape).reshape(n)
+        vx = _buffer(f"{prefix}.vx", (n, k))
+        vy = _buffer(f"{prefix}.vy", (n, k))
         # cos and sin in numpy-called compiled code (riskplan.sincos: vectorised; kept out of the
         # kernel so that numba's cache of this file does not depend on another package's file)
-        c_h, s_h = sincos(hd_flat)
+        c_h = _buffer(f"{prefix}.cos", (n,))
+        s_h = _buffer(f"{prefix}.sin", (n,))
+        sincos_into(hd_flat, c_h, s_h)
         _rotate_into(c_h, s_h, np.ascontiguousarray(px), np.ascontiguousarray(py), vx, vy)
+        rad = _buffer(f"{prefix}.rad", (n,))
+        rad[...] = np.sqrt(np.max(px * px + py * py))
     else:
         c = np.cos(hd_a)[..., None]
         s = np.sin(hd_a)[..., None]
-        vx = np.broadcast_to(c * px - s * py, shape + (k,)).reshape(n, k)
-        vy = np.broadcast_to(s * px + c * py, shape + (k,)).reshape(n, k)
-    rad = np.broadcast_to(np.sqrt(np.max(px * px + py * py, axis=-1)), shape).reshape(n)
-    cov3 = np.stack([cov_a[..., 0, 0], 0.5 * (cov_a[..., 0, 1] + cov_a[..., 1, 0]), cov_a[..., 1, 1]], -1)
-
-    def table(a: np.ndarray) -> np.ndarray:
-        # C-contiguous and writeable (read-only broadcast views would compile a second kernel)
-        return np.require(a, np.float64, ["C", "W"])
-
+        vx = _into(f"{prefix}.vx", c * px - s * py, shape + (k,)).reshape(n, k)
+        vy = _into(f"{prefix}.vy", s * px + c * py, shape + (k,)).reshape(n, k)
+        rad = _into(f"{prefix}.rad", np.sqrt(np.max(px * px + py * py, axis=-1)), shape).reshape(n)
+    cov = _buffer(f"{prefix}.cov", shape + (3,))
+    cov[..., 0] = cov_a[..., 0, 0]
+    cov[..., 1] = 0.5 * (cov_a[..., 0, 1] + cov_a[..., 1, 0])
+    cov[..., 2] = cov_a[..., 1, 1]
     return SideTable(
         shape=shape,
-        xy=table(np.broadcast_to(xy_a, shape + (2,)).reshape(n, 2)),
-        cov=table(np.broadcast_to(cov3, shape + (3,)).reshape(n, 3)),
-        vx=table(vx),
-        vy=table(vy),
-        rad=table(rad),
+        xy=_into(f"{prefix}.xy", xy_a, shape + (2,)).reshape(n, 2),
+        cov=cov.reshape(n, 3),
+        vx=vx,
+        vy=vy,
+        rad=rad,
     )
 
 

@@ -129,8 +129,8 @@ def test_support_bound_holds_and_is_tighter_than_the_radius_bound():
         rot = lambda poly, t: poly @ np.array([[math.cos(t), math.sin(t)], [-math.sin(t), math.cos(t)]])  # noqa: E731
         ev, ov = rot(ep, eth[i]), rot(op, oth[i])
         s = ecov[i] + ocov[i]
-        z = _bound_z(mu[i, 0], mu[i, 1], s[0, 0], s[0, 1], s[1, 1], ev[:, 0].copy(), ev[:, 1].copy(),
-                     ov[:, 0].copy(), ov[:, 1].copy())
+        z = _bound_z(mu[i, 0], mu[i, 1], s[0, 0], s[0, 1], s[1, 1], ev[None, :, 0].copy(), ev[None, :, 1].copy(), 0,
+                     ov[None, :, 0].copy(), ov[None, :, 1].copy(), 0)
         bound = 1.0 if z < -1e299 else float(ndtr(-z))
         assert p[i] <= bound + 1e-13
         u = mu[i] / np.linalg.norm(mu[i])
