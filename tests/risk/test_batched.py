@@ -9,13 +9,14 @@ node counts, cuts and tails are the same, so the values agree to rounding.
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 import pytest
 from risk_oracles import flat_pairs, vehicle_cov
 
-from riskplan.risk import collision_probability, collision_probability_polygon, rectangle_polygon
-from riskplan.risk.batched import BINS_FAST, BINS_PRECISE, BLOCK, CAP, MAX_NODES
+from riskplan.risk import collision_probability, collision_probability_polygon, rectangle_polygon, release_workspace
+from riskplan.risk.batched import BINS_FAST, BINS_PRECISE, BLOCK, CAP, MAX_NODES, NE
 from riskplan.risk.kernel import METHOD_BATCHED, METHOD_EXACT
 from riskplan.risk.owens_t import _H_SPLIT, H_CUT, _n_nodes
 
@@ -124,3 +125,54 @@ def test_a_pairs_value_depends_on_its_own_jobs_only():
     sub = tuple(a[idx] if isinstance(a, np.ndarray) and a.ndim and len(a) == len(full) else a for a in sc)
     np.testing.assert_array_equal(collision_probability(*sub, validate=False), full[idx])
     assert (full[idx] > 1e-3).any()
+
+
+def _ngon(k, rx, ry):
+    """A convex CCW k-gon inscribed in an ellipse with semi-axes rx, ry [m]."""
+    ang = np.linspace(0.0, 2.0 * np.pi, k, endpoint=False)
+    return np.stack([rx * np.cos(ang), ry * np.sin(ang)], -1)
+
+
+def test_polygons_of_more_than_ne_vertices_take_the_pair_by_pair_kernel():
+    """17 + 17 vertices > NE: every pair is evaluated pair by pair inside the batched loop (the
+    same bits as METHOD_EXACT), also across blocks and with pruned pairs among them."""
+    assert 17 + 17 > NE
+    exy, eh, ec, _, oxy, oh, oc, _ = _scene(21, BLOCK + 40, 0.2, 1.5, 30.0)
+    ep, op = _ngon(17, 2.3, 0.9), _ngon(17, 2.2, 1.0)
+    got = collision_probability_polygon(exy, eh, ec, ep, oxy, oh, oc, op, validate=False)
+    ref = collision_probability_polygon(exy, eh, ec, ep, oxy, oh, oc, op, validate=False, _method=METHOD_EXACT)
+    np.testing.assert_array_equal(got, ref)
+    assert (got > 1e-3).any() and (got == 0.0).any()
+    # 8 + 8 vertices stay in the batched path, within the budget of the pair-by-pair kernel
+    ep, op = _ngon(8, 2.3, 0.9), _ngon(8, 2.2, 1.0)
+    got = collision_probability_polygon(exy, eh, ec, ep, oxy, oh, oc, op, validate=False)
+    ref = collision_probability_polygon(exy, eh, ec, ep, oxy, oh, oc, op, validate=False, _method=METHOD_EXACT)
+    assert np.abs(got - ref).max() <= 1e-13
+
+
+def test_workspace_reuse_and_threads():
+    """The side tables live in a per-thread workspace: a smaller batch after a larger one, the
+    larger again, after release_workspace, and four Python threads at once give the same bits."""
+    big = _scene(31, 1500, 0.3, 1.5, 10.0)
+    small = _scene(32, 200, 0.3, 1.5, 10.0)
+    ref_big = collision_probability(*big, validate=False)
+    ref_small = collision_probability(*small, validate=False)
+    np.testing.assert_array_equal(collision_probability(*big, validate=False), ref_big)
+    release_workspace()
+    np.testing.assert_array_equal(collision_probability(*small, validate=False), ref_small)
+    np.testing.assert_array_equal(collision_probability(*big, validate=False), ref_big)
+    results: dict[int, list[np.ndarray]] = {}
+
+    def work(i):
+        sc = big if i % 2 == 0 else small
+        results[i] = [collision_probability(*sc, validate=False) for _ in range(3)]
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    for i, outs in results.items():
+        for o in outs:
+            np.testing.assert_array_equal(o, ref_big if i % 2 == 0 else ref_small)
+    assert len(results) == 4
