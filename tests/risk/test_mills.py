@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import special
 
-from riskplan.risk.mills import X_MAX, q_tail_e
+from riskplan.risk.mills import X_MAX, q_tail_e, q_tail_pos
 
 
 @nb.njit(cache=False)
@@ -95,3 +95,20 @@ def test_q_tail_e_cutoff_and_specials():
     assert np.array_equal(got[4:6], np.ones(2))
     assert np.isnan(got[6])
     assert np.all(np.abs(_eval_exp(np.array([0.0, -0.0])) - 0.5) <= 1e-16)
+
+
+@nb.njit(cache=False)
+def _eval_pos(x, e):
+    out = np.empty_like(x)
+    for k in range(x.size):
+        out[k] = q_tail_pos(x[k], e[k])
+    return out
+
+
+def test_q_tail_pos_is_q_tail_e_without_the_branch(ref):
+    """The branch-free form of the batched kernel's vectorised loop: the same bits on [0, X_MAX]
+    (every interval boundary included), 0 beyond and for NaN."""
+    x, _, e = ref
+    np.testing.assert_array_equal(_eval_pos(x, e), _eval_given_e(x, e))
+    far = np.array([np.nextafter(X_MAX, 20.0), 10.0, 1e300, np.inf, np.nan])
+    np.testing.assert_array_equal(_eval_pos(far, np.zeros(5)), np.zeros(5))
