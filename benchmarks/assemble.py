@@ -14,6 +14,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ORDER = [
     ("summary.md", "Summary"),
+    ("session26.md", "2026-12-25 (session 26): the exact risk at 5x numpy, what kept the kernel slow "
+                     "(issue 14, item 3)"),
     ("session25.md", "2026-12-25 (session 25): the exact risk's quadratures batched across pairs (issue 14, item 3)"),
     ("session24.md", "2026-12-25 (session 24): inference on oneDNN, a vectorised baseline, the discounted risk as one "
                      "group maximum; dev-600 x 4 in 50 min (issue 14)"),

@@ -100,6 +100,10 @@ def collision_probability_polygon(
     threads : numba threads for the pair loop (default 1; capped at ``NUMBA_NUM_THREADS``). The
         result does not depend on it.
 
+    The per-vehicle tables are built in a per-thread workspace that is kept for the next call (no
+    page faults per call on large batches); :func:`riskplan.risk.release_workspace` frees it.
+    Calls from several Python threads at once are safe.
+
     Returns
     -------
     ndarray with the broadcast batch shape of all arguments, values in [0, 1].
