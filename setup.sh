@@ -43,5 +43,7 @@ if ! check_out=$("${PIP[@]}" check 2>&1); then
   rest=$(printf '%s\n' "$check_out" | grep -v '^wale-net 3\.0\.3 requires ' || true)
   if [ -n "$rest" ]; then printf '%s\n' "$rest" >&2; exit 1; fi
 fi
+echo "== compiling the planners' numba kernels into numba's cache (riskplan warmup; about a minute, once)"
+.venv/bin/riskplan -q warmup
 echo "== riskplan doctor"
 .venv/bin/riskplan doctor

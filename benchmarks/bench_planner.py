@@ -7,7 +7,9 @@ Each planner runs single-threaded in this one process (torch, BLAS and numba on 
 scenario after scenario, so the figures are per-core times of the same machine in the same run.
 Writes a markdown section (default benchmarks/results/planner_timing.md) and the raw per-cycle
 times as JSON next to it (rewritten after every scenario; a killed run started again with the same
-``--out`` resumes after the last finished scenario, without doubled cycles).
+``--out`` resumes after the last finished scenario, without doubled cycles). Before the first
+timed cycle, :func:`riskplan.warmup.warmup` compiles or loads the planners' numba kernels, so no
+timed cycle holds a compilation (its seconds go to the JSON's ``_meta.warmup_s``).
 
 On a machine with several cores the list can be split into shards that run side by side, one
 process per core, each pinned to its own CPU (``--shard 1/2 --cpu 0`` and ``--shard 2/2 --cpu 1``,
@@ -190,6 +192,12 @@ def main() -> int:
               file=sys.stderr)
         return 2
     out.parent.mkdir(parents=True, exist_ok=True)
+    # numba's kernels compiled (a cold cache) or loaded before the first timed cycle, not inside it
+    from riskplan.warmup import warmup
+
+    warm = warmup(tuple(p for p in planners if p not in ("frenetix", "follow")))
+    print("warm-up (not timed): " + ", ".join(f"{k} {v:.1f} s" for k, v in warm.items()), flush=True)
+    meta.setdefault("warmup_s", []).append(warm)
     t_start = time.time()
     for i, f in enumerate(files):
         if f.name in meta["done"]:
@@ -223,7 +231,8 @@ def main() -> int:
     header = ["## Planning-cycle time in closed loop", "", f"Machine: {meta['machine']}", "",
               f"Command: {command}", "",
               f"Scenarios: {len(meta['done'])}; predictor {args.predictor}; replanning every step; "
-              "one process, one thread" + (f", pinned to CPU {args.cpu}" if args.cpu is not None else "") + ".",
+              "one process, one thread" + (f", pinned to CPU {args.cpu}" if args.cpu is not None else "")
+              + "; numba kernels compiled or loaded before the first timed cycle (riskplan.warmup).",
               f"Run {meta['started']} to {meta.get('finished', '?')}; machine at the end: {describe()}."]
     lines = _table(raw, planners, header) + ["", f"Figure: `{out.with_suffix('.png').name}`."]
     out.write_text("\n".join(lines) + "\n")

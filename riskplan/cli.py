@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ("run", "bench", "report", "config", "calibrate", "predict", "dataset", "train", "doctor")
+COMMANDS = ("run", "bench", "report", "config", "calibrate", "predict", "dataset", "train", "doctor", "warmup")
 
 
 def add_settings_arguments(p: argparse.ArgumentParser, config_help: str) -> None:
@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Risk-aware motion planning on CommonRoad scenarios: drive a scenario with a planner (run), "
                     "many scenarios into a results table (bench), summarise it (report), show or change the "
                     "settings (config), precompute learned predictions (predict), make the training data and the "
-                    "network (dataset, train), check the "
+                    "network (dataset, train), compile the kernels once (warmup), check the "
                     "installation (doctor).",
         epilog="example: riskplan run --planner hybrid --solution out/   (riskplan COMMAND --help for more)")
     parser.add_argument("--version", action="version", version=f"riskplan {__version__}")
