@@ -27,10 +27,11 @@ from riskplan.risk import (  # noqa: E402
     collision_probability,
     collision_probability_polygon,
     gauss_legendre_probability,
+    loop_choice,  # noqa: E402
     mahalanobis_probability,
     rectangle_polygon,
 )
-from riskplan.risk.kernel import METHOD_EXACT  # noqa: E402
+from riskplan.risk.kernel import METHOD_BATCHED, METHOD_EXACT  # noqa: E402
 
 EGO_SIZE = np.array([4.508, 1.61])  # BMW 320i (commonroad vehicle id 2)
 OBS_SIZE = np.array([4.5, 1.9])
@@ -164,11 +165,13 @@ def numpy_closed_form(exy, ehd, ecov, esize, oxy, ohd, ocov, osize):
     return np.clip(p, 0.0, 1.0)
 
 
-def pair_by_pair(exy, ehd, ecov, esize, oxy, ohd, ocov, osize):
-    """The exact kernel evaluating each pair's Owen's T terms where it meets them (``METHOD_EXACT``);
-    the default batches them across pairs (:mod:`riskplan.risk.batched`)."""
+def pair_by_pair(exy, ehd, ecov, esize, oxy, ohd, ocov, osize, method: int = METHOD_EXACT):
+    """The exact kernel evaluating each pair's Owen's T terms where it meets them (``METHOD_EXACT``),
+    or with ``method=METHOD_BATCHED`` the loop that batches them across pairs
+    (:mod:`riskplan.risk.batched`); the default is chosen by instruction set
+    (:mod:`riskplan.risk.loop_choice`)."""
     return collision_probability_polygon(exy, ehd, ecov, rectangle_polygon(esize), oxy, ohd, ocov,
-                                         rectangle_polygon(osize), validate=False, _method=METHOD_EXACT)
+                                         rectangle_polygon(osize), validate=False, _method=method)
 
 
 def timed(fn, repeats: int, clock=time.thread_time):
@@ -295,6 +298,9 @@ def main() -> None:
         lambda: collision_probability(*wsc, validate=False, prune_tol=1e-15), ref=exw)
     row("exact, pair by pair (METHOD_EXACT)", "wide, sigma 0.5-1.5 m each",
         lambda: pair_by_pair(*wsc), ref=exw, note="default budget, Owen's T at each edge")
+    row("exact, batched (METHOD_BATCHED)", "wide, sigma 0.5-1.5 m each",
+        lambda: pair_by_pair(*wsc, method=METHOD_BATCHED), ref=exw,
+        note="default budget, quadratures binned across pairs")
     row("numpy + scipy.special.owens_t", "wide, sigma 0.5-1.5 m each", lambda: numpy_closed_form(*wsc), ref=exw,
         reps=max(3, r // 2), note="plain closed form (baseline)")
     wide_k = "exact (default budget) / wide, sigma 0.5-1.5 m each"
@@ -302,7 +308,8 @@ def main() -> None:
 
     if args.wide_only:
         print(f"{info_before['uptime']}\n" + "\n".join(rows))
-        print(f"{60000 / cpu_of[wide_k]:.3g} pairs/s; {cpu_of[wide_np] / cpu_of[wide_k]:.2f}x numpy + scipy")
+        print(f"{60000 / cpu_of[wide_k]:.3g} pairs/s; {cpu_of[wide_np] / cpu_of[wide_k]:.2f}x numpy + scipy "
+              f"(default loop: {loop_choice.REASON})")
         return
 
     info_after = machine()
@@ -352,7 +359,8 @@ def main() -> None:
         f"- wide uncertainty (both vehicles sigma 0.5-1.5 m, all pairs within 10 m, as under a real predictor): "
         f"{60000 / cpu_of[wide_k]:.3g} pair evaluations / s on one core (issue 14 floor 1e6), "
         f"{cpu_of[wide_np] / cpu_of[wide_k]:.2f}x the plain numpy + scipy.special.owens_t closed form of the same "
-        "batch in the same run (floor 5x).",
+        f"batch in the same run (floor 5x); default pair loop here: {loop_choice.REASON} "
+        "(riskplan.risk.loop_choice).",
         "- In 'raw' mode every pair gets its Minkowski sum, Cholesky factor and all edges; only edge terms "
         "below the budget's edge cut are skipped (1e-12/64 by default, 1e-18 with the precise rules).",
         "",

@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 
+from . import loop_choice
 from .footprint import rectangle_polygon
 from .group_max import group_max_kernel
-from .kernel import METHOD_BATCHED, pair_kernel, pair_kernel_threads
+from .kernel import pair_kernel, pair_kernel_threads
 from .owens_t import D2_CUT
 from .prepare import pair_layout, prune_sigmas, side_table
 from .validate import as_array, check_size
@@ -66,7 +67,7 @@ def collision_probability_polygon(
     ego_xy: np.ndarray, ego_heading: np.ndarray, ego_cov: np.ndarray, ego_polygon: np.ndarray,
     obs_xy: np.ndarray, obs_heading: np.ndarray, obs_cov: np.ndarray, obs_polygon: np.ndarray,
     *, validate: bool = True, prune: bool = True, prune_tol: float = DEFAULT_PRUNE_TOL,
-    threads: int = 1, _method: int = METHOD_BATCHED,
+    threads: int = 1, _method: int | None = None,
 ) -> np.ndarray:
     """Probability that two convex footprints with Gaussian reference positions overlap.
 
@@ -76,7 +77,8 @@ def collision_probability_polygon(
     collision region ``C = R(ego_heading) E (+) (-R(obs_heading) O)`` (see
     :mod:`riskplan.risk.minkowski`), evaluated in closed form with Owen's T function
     (:mod:`riskplan.risk.polymass`; the Owen's T quadratures of the whole batch are evaluated
-    together, vectorised across pairs, :mod:`riskplan.risk.batched`). Absolute error at most
+    together, vectorised across pairs, :mod:`riskplan.risk.batched`, where the CPU has AVX-512;
+    pair by pair elsewhere, where that is faster: :mod:`riskplan.risk.loop_choice`). Absolute error at most
     ``prune_tol`` (default 1e-12) for pruned pairs and a small fraction of it for evaluated ones
     (measured <= 1e-13; ~1e-15 with ``prune_tol < 1e-13``, which selects the precise Owen's T
     rules).
@@ -116,7 +118,7 @@ def collision_probability_polygon(
     """
     ego = side_table("ego", ego_xy, ego_heading, ego_cov, ego_polygon, "ego_polygon", validate)
     obs = side_table("obs", obs_xy, obs_heading, obs_cov, obs_polygon, "obs_polygon", validate)
-    return _run(_method, ego, obs, prune, prune_tol, threads)
+    return _run(loop_choice.DEFAULT_METHOD if _method is None else _method, ego, obs, prune, prune_tol, threads)
 
 
 def _size_polygons(ego_size: object, obs_size: object, validate: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -159,7 +161,7 @@ def collision_probability(
     """
     ego, obs = _rectangle_tables(ego_xy, ego_heading, ego_cov, ego_size, obs_xy, obs_heading, obs_cov, obs_size,
                                  validate)
-    return _run(METHOD_BATCHED, ego, obs, prune, prune_tol, threads)
+    return _run(loop_choice.DEFAULT_METHOD, ego, obs, prune, prune_tol, threads)
 
 
 def collision_probability_max(

@@ -110,10 +110,16 @@ def test_bin_tables_give_the_scalar_node_counts():
                 assert b == MAX_NODES + 1 + n
 
 
-def test_default_method_is_batched():
+def test_default_method_is_batched_on_avx512():
     import inspect
+    import os
 
-    assert inspect.signature(collision_probability_polygon).parameters["_method"].default == METHOD_BATCHED
+    from riskplan.risk import loop_choice
+
+    assert inspect.signature(collision_probability_polygon).parameters["_method"].default is None
+    if not os.environ.get(loop_choice.ENV):
+        expect = METHOD_BATCHED if loop_choice.host_has_avx512() else METHOD_EXACT
+        assert loop_choice.DEFAULT_METHOD == expect
     assert math.isfinite(float(collision_probability([0, 0], 0.0, np.eye(2), EGO, [3, 0], 0.0, np.eye(2), OBS)))
 
 
