@@ -14,6 +14,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ORDER = [
     ("summary.md", "Summary"),
+    ("session27.md", "2026-12-25 (session 27): item 1 under WaleNet, compilation out of the timed cycles, the risk "
+                     "loop by instruction set (issue 14)"),
     ("session26.md", "2026-12-25 (session 26): the exact risk at 5x numpy, what kept the kernel slow "
                      "(issue 14, item 3)"),
     ("session25.md", "2026-12-25 (session 25): the exact risk's quadratures batched across pairs (issue 14, item 3)"),
