@@ -98,9 +98,13 @@ def _ray() -> str:
 
 
 def _numba() -> str:
+    import llvmlite.binding as ll
     import numba
 
-    return f"numba {numba.__version__}"
+    from riskplan.risk import loop_choice
+
+    return (f"numba {numba.__version__}, compiling for {ll.get_host_cpu_name()}; the exact risk's default loop: "
+            f"{loop_choice.REASON}")
 
 
 def _wale_net() -> str:

@@ -39,3 +39,10 @@ def test_default_is_the_chosen_loop_and_both_loops_agree(monkeypatch):
         monkeypatch.setattr(loop_choice, "DEFAULT_METHOD", m)
         got = collision_probability(exy, ehd, ecov, esize, oxy, ohd, ocov, osize, validate=False)
         assert np.array_equal(got, by[m])
+
+
+def test_doctor_names_the_cpu_and_the_default_loop():
+    from riskplan.commands.doctor import _numba
+
+    line = _numba()
+    assert loop_choice.REASON in line and "compiling for" in line
