@@ -7,15 +7,18 @@ import sys
 
 
 def add_parser(sub) -> None:
+    from riskplan.warmup import DEFAULT_PLANNERS  # light: the planners are imported when it runs
+
+    default = ",".join(DEFAULT_PLANNERS)
     p = sub.add_parser(
         "warmup", help="compile the planners' numerical kernels once (setup.sh runs it)",
         description="Drive the planners through the shipped scenario so that every numba kernel they use is "
                     "compiled and written to numba's cache (next to the modules, or $NUMBA_CACHE_DIR). Without "
                     "it the first planning cycle of a fresh install compiles them (30-40 s in one cycle); with "
                     "it a process's first cycle loads them (about 0.2 s).",
-        epilog="example: riskplan warmup --planners hybrid,mpc-only")
-    p.add_argument("--planners", default="hybrid,mpc-only",
-                   help="comma-separated planner names (default: hybrid,mpc-only; the other numba users share "
+        epilog=f"example: riskplan warmup --planners {default}")
+    p.add_argument("--planners", default=default,
+                   help=f"comma-separated planner names (default: {default}; the other numba users share "
                         "their kernels)")
     p.set_defaults(func=run)
 

@@ -647,6 +647,22 @@ _R_COEF = np.array([
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
+def _tail_poly(ax: float) -> float:
+    """The Mills-ratio polynomial of the interval holding ``ax`` (``0 <= ax <= X_MAX``), in Horner form:
+    ``Q(ax) = exp(-ax^2/2) * _tail_poly(ax)``."""
+    i = int(ax * _INV_W)
+    u = ax - (i + 0.5) * _W
+    r = _R_COEF[i, 7]
+    r = r * u + _R_COEF[i, 6]
+    r = r * u + _R_COEF[i, 5]
+    r = r * u + _R_COEF[i, 4]
+    r = r * u + _R_COEF[i, 3]
+    r = r * u + _R_COEF[i, 2]
+    r = r * u + _R_COEF[i, 1]
+    return r + _R_COEF[i, 0]
+
+
+@nb.njit(cache=True, fastmath=False, inline="always")
 def q_tail_e(x: float, e: float) -> float:
     """Upper standard-normal tail Q(x) = 1 - Phi(x), given ``e = exp(-x*x/2)`` for the same x.
 
@@ -668,16 +684,7 @@ def q_tail_e(x: float, e: float) -> float:
         if x < 0.0:
             return 1.0
         return x  # NaN
-    i = int(ax * _INV_W)
-    u = ax - (i + 0.5) * _W
-    r = _R_COEF[i, 7]
-    r = r * u + _R_COEF[i, 6]
-    r = r * u + _R_COEF[i, 5]
-    r = r * u + _R_COEF[i, 4]
-    r = r * u + _R_COEF[i, 3]
-    r = r * u + _R_COEF[i, 2]
-    r = r * u + _R_COEF[i, 1]
-    r = e * (r + _R_COEF[i, 0])
+    r = e * _tail_poly(ax)
     if x < 0.0:
         return 1.0 - r
     return r
@@ -689,14 +696,5 @@ def q_tail_pos(x: float, e: float) -> float:
     calling it vectorises: the interval index is clamped to the table and the result replaced by
     0 beyond ``X_MAX`` (and for NaN)."""
     xc = x if x <= X_MAX else X_MAX
-    i = int(xc * _INV_W)
-    u = xc - (i + 0.5) * _W
-    r = _R_COEF[i, 7]
-    r = r * u + _R_COEF[i, 6]
-    r = r * u + _R_COEF[i, 5]
-    r = r * u + _R_COEF[i, 4]
-    r = r * u + _R_COEF[i, 3]
-    r = r * u + _R_COEF[i, 2]
-    r = r * u + _R_COEF[i, 1]
-    r = e * (r + _R_COEF[i, 0])
+    r = e * _tail_poly(xc)
     return r if x <= X_MAX else 0.0
